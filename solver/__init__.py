@@ -1,0 +1,46 @@
+"""Wavetrain solver: driveline files -> validated model -> wave-method kernel -> results.
+
+Public API (see docs/api.md)::
+
+    d = solver.load("assets/locomotive.toml")
+    r = solver.simulate(d.with_changes({"mesh2.backlash": 0.0}))
+    r["mesh2.torque"], r.twist("motor_shaft", 1.0)
+    m = solver.modes(d)
+
+This package never imports the explorer, viser or plotly.
+"""
+
+from __future__ import annotations
+
+import importlib
+from typing import Any
+
+from .errors import Cancelled as Cancelled
+from .errors import DrivelineError as DrivelineError
+from .errors import SimulationError as SimulationError
+from .model import Driveline as Driveline
+
+# Heavier parts load on first use, so `import solver` stays cheap (no numba import).
+_LAZY = {
+    "load": "fileformat",
+    "loads": "fileformat",
+    "dumps": "fileformat",
+    "simulate": "simulate",
+    "Run": "simulate",
+    "Result": "result",
+    "spectrum": "spectral",
+    "spectrogram": "spectral",
+    "modes": "modal",
+    "Modes": "modal",
+    "campbell": "campbell",
+}
+
+
+def __getattr__(name: str) -> Any:
+    if name in _LAZY:
+        module = importlib.import_module(f".{_LAZY[name]}", __name__)
+        return getattr(module, name)
+    raise AttributeError(f"module 'solver' has no attribute {name!r}")
+
+
+__all__ = ["Cancelled", "Driveline", "DrivelineError", "SimulationError", *_LAZY]
