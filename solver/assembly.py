@@ -1,0 +1,452 @@
+"""Assembly: a validated :class:`~solver.model.Driveline` -> flat SI arrays for the kernel.
+
+Nothing here runs in the time loop. It decides the time step, the delay of every shaft in
+steps, the clusters (bodies tied by massless elements, solved together), and lays out the
+element and torque parameters in the fixed-width arrays that :mod:`solver.kernel` reads.
+
+Time step, when the file gives none (``choose_time_step``):
+
+* hard limit: ``dt <= tau_min`` (the shortest shaft transit time) -- the wave method's
+  explicitness condition: the wave arriving at ``t + dt`` must have left the far end before
+  ``t``. A user step above it is refused, naming the shaft.
+* accuracy: ``dt <= tau_min / 8`` (linear delay interpolation then damps a shaft's
+  internal modes by less than ~1e-3 per transit, wave-method.md §10.2) and ``dt <= T_m / 60``
+  for the local mode ``T_m = 2 pi / sqrt(k (g_a^2/I_a + g_b^2/I_b))`` of every massless
+  element (about 1 % on the worst tooth-impact peak, 0.2 % typical, §10.4).
+* the step then divides the output step exactly: ``dt = output_step / ceil(output_step /
+  dt_max)``; the default output step is 1e-4 s (10 kHz) or the step itself if larger.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .errors import DrivelineError
+from .model import (
+    ConstantTorque,
+    Coupling,
+    DragTorque,
+    Driveline,
+    EngineTorque,
+    Gear,
+    Joint,
+    MotorTorque,
+    Spring,
+    TableTorque,
+)
+
+# element codes (kernel.element_force)
+EL_LINEAR, EL_PROGRESSIVE, EL_FRICTION, EL_GEAR, EL_CARDAN = 0, 1, 2, 3, 4
+# torque codes (kernel.body_torque)
+TQ_CONSTANT, TQ_TABLE, TQ_DRAG, TQ_MOTOR, TQ_ENGINE = 0, 1, 2, 3, 4
+EL_PAR = 8  # floats per element
+TQ_PAR = 6  # floats per torque
+DEFAULT_OUTPUT_STEP = 1e-4
+SHAFT_STEPS_PER_TRANSIT = 8.0
+STEPS_PER_MESH_PERIOD = 60.0
+OUTPUT_MEMORY_LIMIT = 4 * 2**30  # bytes of result arrays we agree to allocate
+
+
+@dataclass(frozen=True)
+class Steps:
+    """The integration and output steps of a run."""
+
+    time_step: float
+    """Integration step dt [s]."""
+    output_every: int
+    """Output sample every this many steps."""
+    n_steps: int
+    """Steps in the run."""
+
+    @property
+    def output_step(self) -> float:
+        """Output sampling [s]."""
+        return self.time_step * self.output_every
+
+    @property
+    def n_out(self) -> int:
+        """Output samples including t = 0."""
+        return self.n_steps // self.output_every + 1
+
+
+def local_mode_periods(d: Driveline) -> dict[str, float]:
+    """Period [s] of the local mode of each massless element between its two bodies."""
+    inertia = {b.name: b.inertia + _crank_mean_inertia(b) for b in d.bodies}
+    fixed = {b.name for b in d.bodies if b.fixed}
+    periods = {}
+    for e in d.massless():
+        k, ga, gb = _linear_stiffness(e)
+        if k <= 0:
+            continue
+        flex = 0.0
+        if e.from_ not in fixed:
+            flex += ga**2 / inertia[e.from_]
+        if e.to not in fixed:
+            flex += gb**2 / inertia[e.to]
+        if flex > 0:
+            periods[e.name] = 2 * math.pi / math.sqrt(k * flex)
+    return periods
+
+
+def _linear_stiffness(e) -> tuple[float, float, float]:
+    """(stiffness, g_from, g_to) of a massless element linearised at zero twist."""
+    if isinstance(e, Gear):
+        k = e.mesh_stiffness * (1 + e.stiffness_variation)
+        return k, e.base_radius_from, e.base_radius_to
+    return e.stiffness, 1.0, 1.0
+
+
+def _crank_mean_inertia(b) -> float:
+    if b.crank is None:
+        return 0.0
+    phi = np.linspace(0, 2 * np.pi, 721)[:-1]
+    return float(np.mean(crank_inertia(b.crank, phi)[0]))
+
+
+def crank_inertia(crank, phi):
+    """(I_rec, dI_rec/dphi) [kg m^2, kg m^2/rad] of a slider-crank at crank angle phi."""
+    m, r, lam = crank.reciprocating_mass, crank.radius, crank.connecting_rod_ratio
+    s, c = np.sin(phi), np.cos(phi)
+    q = np.sqrt(1 - (lam * s) ** 2)
+    f = s + lam * s * c / q
+    df = c + lam * (np.cos(2 * phi) / q + lam**2 * s**2 * c**2 / q**3)
+    return m * r * r * f * f, 2 * m * r * r * f * df
+
+
+def choose_time_step(d: Driveline, time_step: float | None = None,
+                     output_step: float | None = None, duration: float | None = None) -> Steps:
+    """The integration step, output step and step count of a run (see module docs)."""
+    sim = d.simulation
+    duration = sim.duration if duration is None else duration
+    time_step = sim.time_step if time_step is None else time_step
+    output_step = sim.output_step if output_step is None else output_step
+    if not (duration > 0 and math.isfinite(duration)):
+        raise DrivelineError(f"duration = {duration!r}: must be a finite number > 0 [s]",
+                             element="simulation", field="duration")
+    limit, limiting_shaft = math.inf, None
+    for s in d.shafts:
+        if s.transit_time < limit:
+            limit, limiting_shaft = s.transit_time, s.name
+    if time_step is not None:
+        if not (time_step > 0 and math.isfinite(time_step)):
+            raise DrivelineError(f"time_step = {time_step!r}: must be a finite number > 0 [s]",
+                                 element="simulation", field="time_step")
+        if time_step > limit * (1 + 1e-12):
+            raise DrivelineError(
+                f"time_step = {time_step:g} s exceeds the transit time of shaft "
+                f"'{limiting_shaft}' ({limit:.6g} s); the wave method needs time_step <= "
+                f"{limit:.6g} s (the largest allowed step)",
+                element="simulation", field="time_step")
+        dt_max = time_step
+    else:
+        dt_max = limit / SHAFT_STEPS_PER_TRANSIT
+        for period in local_mode_periods(d).values():
+            dt_max = min(dt_max, period / STEPS_PER_MESH_PERIOD)
+        if not math.isfinite(dt_max):  # no shafts, no springs: a few hundred steps
+            dt_max = duration / 1000.0
+    if output_step is None:
+        output_step = max(DEFAULT_OUTPUT_STEP, dt_max)
+        if dt_max > DEFAULT_OUTPUT_STEP and time_step is None:
+            output_step = _nice_floor(dt_max)
+    if output_step < dt_max * (1 - 1e-12) and time_step is not None:
+        raise DrivelineError(
+            f"output_step = {output_step:g} s is shorter than time_step = {time_step:g} s",
+            element="simulation", field="output_step")
+    if time_step is None:
+        every = max(1, math.ceil(output_step / dt_max * (1 - 1e-12)))
+        dt = output_step / every
+    else:
+        dt = time_step
+        every = max(1, round(output_step / dt))
+    n_steps = max(1, round(duration / dt))
+    steps = Steps(time_step=dt, output_every=every, n_steps=n_steps)
+    return steps
+
+
+def _nice_floor(x: float) -> float:
+    """Largest 1, 2, 2.5 or 5 times a power of ten not above x."""
+    e = math.floor(math.log10(x))
+    for m in (5.0, 2.5, 2.0, 1.0):
+        if m * 10**e <= x * (1 + 1e-12):
+            return m * 10**e
+    return 10**e
+
+
+@dataclass
+class Assembly:
+    """Flat arrays for :func:`solver.kernel.advance`. All SI. Built by :func:`assemble`."""
+
+    driveline: Driveline
+    steps: Steps
+    # bodies
+    inertia: np.ndarray
+    damping: np.ndarray
+    fixed: np.ndarray  # int8
+    crank: np.ndarray  # (nb, 4): m r^2, lambda, phase, has_crank
+    theta0: np.ndarray
+    omega0: np.ndarray
+    zsum: np.ndarray  # sum of shaft-end impedances at each body
+    etaz: np.ndarray  # sum of eta*Z at each body
+    # shafts
+    sh_left: np.ndarray
+    sh_right: np.ndarray
+    sh_z: np.ndarray
+    sh_eta: np.ndarray
+    sh_delay: np.ndarray  # tau / dt, >= 1
+    sh_buf_off: np.ndarray
+    sh_buf_len: np.ndarray
+    sh_ap_m: np.ndarray  # integer part of the all-pass delay (-1: linear interpolation)
+    sh_ap_g: np.ndarray  # all-pass coefficient (1 - D) / (1 + D)
+    sh_u0: np.ndarray  # departing waves at t = 0
+    sh_v0: np.ndarray
+    sh_slope: np.ndarray  # initial history: u(s) = u0 - slope s, v(s) = v0 + slope s, s <= 0
+    # massless elements
+    el_code: np.ndarray
+    el_a: np.ndarray
+    el_b: np.ndarray
+    el_par: np.ndarray  # (ne, EL_PAR)
+    # torques
+    tq_code: np.ndarray
+    tq_body: np.ndarray
+    tq_par: np.ndarray  # (nt, TQ_PAR)
+    tq_tab_off: np.ndarray
+    tq_tab_n: np.ndarray
+    tab_t: np.ndarray
+    tab_v: np.ndarray
+    tq_harm_off: np.ndarray
+    tq_harm_n: np.ndarray
+    harm_q: np.ndarray
+    harm_a: np.ndarray
+    body_tq_ptr: np.ndarray
+    body_tq_idx: np.ndarray
+    # clusters
+    cl_body_ptr: np.ndarray
+    cl_body_idx: np.ndarray
+    cl_el_ptr: np.ndarray
+    cl_el_idx: np.ndarray
+    cl_linear: np.ndarray  # int8: one Newton step is exact
+    local_idx: np.ndarray  # body -> index among the free bodies of its cluster, -1 if fixed
+    max_cluster: int
+
+    @property
+    def names(self):
+        d = self.driveline
+        return ([b.name for b in d.bodies], [s.name for s in d.shafts],
+                [e.name for e in d.massless()])
+
+
+def clusters(d: Driveline) -> list[list[int]]:
+    """Connected components of the bodies under massless elements (indices, file order)."""
+    parent = list(range(len(d.bodies)))
+
+    def find(i: int) -> int:
+        while parent[i] != i:
+            parent[i] = parent[parent[i]]
+            i = parent[i]
+        return i
+
+    for e in d.massless():
+        a, b = find(d.body_index(e.from_)), find(d.body_index(e.to))
+        if a != b:
+            parent[max(a, b)] = min(a, b)
+    groups: dict[int, list[int]] = {}
+    for i in range(len(d.bodies)):
+        groups.setdefault(find(i), []).append(i)
+    return list(groups.values())
+
+
+def _table(points) -> tuple[list[float], list[float]]:
+    return [float(p[0]) for p in points], [float(p[1]) for p in points]
+
+
+def assemble(d: Driveline, steps: Steps) -> Assembly:
+    """Lay the driveline out in flat arrays for the kernel."""
+    dt = steps.time_step
+    nb = len(d.bodies)
+    bidx = {b.name: i for i, b in enumerate(d.bodies)}
+    inertia = np.array([b.inertia for b in d.bodies], float)
+    damping = np.array([b.damping for b in d.bodies], float)
+    fixed = np.array([1 if b.fixed else 0 for b in d.bodies], np.int8)
+    crank = np.zeros((nb, 4))
+    for i, b in enumerate(d.bodies):
+        if b.crank is not None:
+            c = b.crank
+            crank[i] = (c.reciprocating_mass * c.radius**2, c.connecting_rod_ratio, c.phase, 1.0)
+    theta0 = np.array([b.initial_angle for b in d.bodies], float)
+    omega0 = np.array([0.0 if b.fixed else b.initial_speed for b in d.bodies], float)
+
+    ns = len(d.shafts)
+    sh_left = np.array([bidx[s.from_] for s in d.shafts], np.int64)
+    sh_right = np.array([bidx[s.to] for s in d.shafts], np.int64)
+    sh_z = np.array([s.impedance for s in d.shafts], float)
+    sh_eta = np.array([s.loss_factor for s in d.shafts], float)
+    delay = np.array([s.transit_time / dt for s in d.shafts], float)
+    snapped = np.round(delay)
+    delay = np.where(np.abs(delay - snapped) < 1e-9, snapped, delay)
+    if ns and delay.min() < 1.0:
+        j = int(np.argmin(delay))
+        raise DrivelineError(
+            f"time_step = {dt:g} s exceeds the transit time of shaft '{d.shafts[j].name}' "
+            f"({d.shafts[j].transit_time:.6g} s); the largest allowed step is "
+            f"{d.shafts[j].transit_time:.6g} s", element="simulation", field="time_step")
+    buf_len = (np.floor(delay).astype(np.int64) + 3) if ns else np.zeros(0, np.int64)
+    buf_off = np.concatenate([[0], np.cumsum(buf_len)[:-1]]).astype(np.int64) if ns else buf_len
+    # delay = m + D with D in [0.5, 1.5): z^-m (g + z^-1) / (1 + g z^-1), g = (1 - D)/(1 + D)
+    ap_m = np.floor(delay - 0.5).astype(np.int64) if ns else np.zeros(0, np.int64)
+    ap_m = np.where(ap_m >= 1, ap_m, -1)
+    ap_d = delay - ap_m
+    sh_ap_g = np.where(ap_m >= 1, (1.0 - ap_d) / (1.0 + ap_d), 0.0)
+    zsum = np.zeros(nb)
+    etaz = np.zeros(nb)
+    sh_u0 = np.zeros(ns)
+    sh_v0 = np.zeros(ns)
+    sh_slope = np.zeros(ns)
+    for j, s in enumerate(d.shafts):
+        L, R = sh_left[j], sh_right[j]
+        zsum[L] += sh_z[j]
+        zsum[R] += sh_z[j]
+        etaz[L] += sh_eta[j] * sh_z[j]
+        etaz[R] += sh_eta[j] * sh_z[j]
+        # initial state: uniform static twist torque, speed linear from one end to the other
+        torque0 = s.stiffness * (theta0[L] - theta0[R])
+        sh_u0[j] = 0.5 * (omega0[L] + torque0 / sh_z[j])
+        sh_v0[j] = 0.5 * (omega0[R] - torque0 / sh_z[j])
+        sh_slope[j] = 0.5 * (omega0[R] - omega0[L]) / s.transit_time
+
+    massless = list(d.massless())
+    ne = len(massless)
+    el_code = np.zeros(ne, np.int64)
+    el_a = np.array([bidx[e.from_] for e in massless], np.int64)
+    el_b = np.array([bidx[e.to] for e in massless], np.int64)
+    el_par = np.zeros((ne, EL_PAR))
+    nonlinear = np.zeros(ne, bool)
+    for k, e in enumerate(massless):
+        if isinstance(e, Spring):
+            el_code[k] = EL_LINEAR
+            el_par[k, :2] = (e.stiffness, e.damping)
+        elif isinstance(e, Coupling):
+            if e.characteristic == "linear":
+                el_code[k] = EL_LINEAR
+                el_par[k, :2] = (e.stiffness, e.damping)
+            elif e.characteristic == "progressive":
+                el_code[k] = EL_PROGRESSIVE
+                el_par[k, :3] = (e.stiffness, e.damping, e.reference_twist)
+                nonlinear[k] = True
+            else:
+                el_code[k] = EL_FRICTION
+                el_par[k, :4] = (e.stiffness, e.damping, e.friction_torque, e.friction_speed)
+                nonlinear[k] = e.friction_torque > 0
+        elif isinstance(e, Gear):
+            el_code[k] = EL_GEAR
+            el_par[k] = (e.mesh_stiffness, e.stiffness_variation, float(e.teeth_from),
+                         e.mesh_phase, e.backlash, e.mesh_damping,
+                         e.base_radius_from, e.base_radius_to)
+            nonlinear[k] = e.backlash > 0 or e.stiffness_variation > 0
+        elif isinstance(e, Joint):
+            el_code[k] = EL_CARDAN
+            el_par[k, :3] = (e.bend_angle, e.stiffness, e.damping)
+            nonlinear[k] = e.bend_angle > 0
+        else:  # pragma: no cover - the model has no other massless kind
+            raise TypeError(type(e))
+
+    nt = len(d.torques)
+    tq_code = np.zeros(nt, np.int64)
+    tq_body = np.array([bidx[t.body] for t in d.torques], np.int64)
+    tq_par = np.zeros((nt, TQ_PAR))
+    tq_tab_off = np.zeros(nt, np.int64)
+    tq_tab_n = np.zeros(nt, np.int64)
+    tq_harm_off = np.zeros(nt, np.int64)
+    tq_harm_n = np.zeros(nt, np.int64)
+    tab_t: list[float] = []
+    tab_v: list[float] = []
+    harm_q: list[float] = []
+    harm_a: list[float] = []
+    torque_nonlinear = np.zeros(nb, bool)
+
+    def add_table(k: int, points) -> None:
+        ts, vs = _table(points)
+        tq_tab_off[k] = len(tab_t)
+        tq_tab_n[k] = len(ts)
+        tab_t.extend(ts)
+        tab_v.extend(vs)
+
+    for k, t in enumerate(d.torques):
+        i = tq_body[k]
+        if isinstance(t, ConstantTorque):
+            tq_code[k] = TQ_CONSTANT
+            tq_par[k, 0] = t.torque
+        elif isinstance(t, TableTorque):
+            tq_code[k] = TQ_TABLE
+            add_table(k, t.points)
+        elif isinstance(t, DragTorque):
+            tq_code[k] = TQ_DRAG
+            tq_par[k, :3] = (t.constant, t.quadratic, t.regularization_speed)
+            torque_nonlinear[i] = True
+        elif isinstance(t, MotorTorque):
+            tq_code[k] = TQ_MOTOR
+            tq_par[k, :4] = (t.torque, t.base_speed, t.ripple, t.ripple_frequency)
+            add_table(k, t.profile)
+            torque_nonlinear[i] = True
+        elif isinstance(t, EngineTorque):
+            tq_code[k] = TQ_ENGINE
+            tq_par[k, :2] = (t.mean_torque, t.firing_angle)
+            add_table(k, t.profile)
+            tq_harm_off[k] = len(harm_q)
+            tq_harm_n[k] = len(t.orders)
+            harm_q.extend(float(q) for q in t.orders)
+            harm_a.extend(float(a) for a in t.amplitudes)
+            torque_nonlinear[i] = True
+        else:  # pragma: no cover
+            raise TypeError(type(t))
+    order = np.argsort(tq_body, kind="stable")
+    counts = np.bincount(tq_body, minlength=nb) if nt else np.zeros(nb, np.int64)
+    body_tq_ptr = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
+    body_tq_idx = order.astype(np.int64)
+
+    groups = clusters(d)
+    cl_body_ptr = [0]
+    cl_body_idx: list[int] = []
+    cl_el_ptr = [0]
+    cl_el_idx: list[int] = []
+    cl_linear = []
+    local_idx = -np.ones(nb, np.int64)
+    cluster_of = np.zeros(nb, np.int64)
+    for c, g in enumerate(groups):
+        free = [i for i in g if not fixed[i]]
+        for pos, i in enumerate(free):
+            local_idx[i] = pos
+        for i in g:
+            cluster_of[i] = c
+        cl_body_idx.extend(free)
+        cl_body_ptr.append(len(cl_body_idx))
+    members: list[list[int]] = [[] for _ in groups]
+    for k in range(ne):
+        members[cluster_of[el_a[k]]].append(k)
+    for c, g in enumerate(groups):
+        cl_el_idx.extend(members[c])
+        cl_el_ptr.append(len(cl_el_idx))
+        lin = not any(nonlinear[k] for k in members[c])
+        lin = lin and not any(crank[i, 3] > 0 or torque_nonlinear[i] for i in g)
+        cl_linear.append(1 if lin else 0)
+    max_cluster = max([cl_body_ptr[c + 1] - cl_body_ptr[c] for c in range(len(groups))] + [1])
+
+    return Assembly(
+        driveline=d, steps=steps,
+        inertia=inertia, damping=damping, fixed=fixed, crank=crank,
+        theta0=theta0, omega0=omega0, zsum=zsum, etaz=etaz,
+        sh_left=sh_left, sh_right=sh_right, sh_z=sh_z, sh_eta=sh_eta, sh_delay=delay,
+        sh_buf_off=buf_off, sh_buf_len=buf_len, sh_ap_m=ap_m, sh_ap_g=sh_ap_g, sh_u0=sh_u0, sh_v0=sh_v0, sh_slope=sh_slope,
+        el_code=el_code, el_a=el_a, el_b=el_b, el_par=el_par,
+        tq_code=tq_code, tq_body=tq_body, tq_par=tq_par,
+        tq_tab_off=tq_tab_off, tq_tab_n=tq_tab_n,
+        tab_t=np.array(tab_t, float), tab_v=np.array(tab_v, float),
+        tq_harm_off=tq_harm_off, tq_harm_n=tq_harm_n,
+        harm_q=np.array(harm_q, float), harm_a=np.array(harm_a, float),
+        body_tq_ptr=body_tq_ptr, body_tq_idx=body_tq_idx,
+        cl_body_ptr=np.array(cl_body_ptr, np.int64), cl_body_idx=np.array(cl_body_idx, np.int64),
+        cl_el_ptr=np.array(cl_el_ptr, np.int64), cl_el_idx=np.array(cl_el_idx, np.int64),
+        cl_linear=np.array(cl_linear, np.int8), local_idx=local_idx, max_cluster=max_cluster,
+    )
