@@ -794,7 +794,12 @@ def _apply(d: Driveline, changes: dict[str, Any]) -> Driveline:
                 break
         if found is None:
             names = [t.get("name") for s in SECTIONS for t in data[s]]
-            hint = _suggest(head, [n for n in names if isinstance(n, str)] + ["simulation"])
+            names = [n for n in names if isinstance(n, str)] + ["simulation"]
+            close = difflib.get_close_matches(head, names, n=3, cutoff=0.5)
+            if close:
+                hint = "; did you mean " + " or ".join(repr(c) for c in close) + "?"
+            else:
+                hint = "; elements are: " + ", ".join(names[:20]) + (", ..." if len(names) > 20 else "")
             raise _err(f"no element named {head!r} (in change {path!r}){hint}")
         section, table = found
         label = f"{section} {head!r}"
@@ -859,7 +864,7 @@ def field_table(cls: type) -> str:
     """A Markdown table of the keys of one element class: key, unit, default, allowed, meaning."""
     rows = ["| key | unit | default | allowed | meaning |", "|---|---|---|---|---|"]
     if cls in TORQUE_TYPES.values():
-        rows.append(f"| `kind` | | required | `\"{cls.TYPE}\"` | torque kind |")
+        rows.append(f"| `kind` |  | required | `\"{cls.TYPE}\"` | torque kind |")
     for f in _fields(cls):
         if f.default is dataclasses.MISSING:
             default = "required"
@@ -875,6 +880,10 @@ def field_table(cls: type) -> str:
             allowed = ", ".join(f"`\"{c}\"`" for c in f.spec.choices)
         elif f.kind == "crank":
             allowed = "inline table, see crank"
+        elif f.attr == "name":
+            allowed = "unique string without `.` or `,`"
+        elif f.attr in ("from_", "to", "body"):
+            allowed = "name of a body"
         else:
             allowed = {
                 "float": "finite", "int": "integer", "bool": "`true`, `false`",
@@ -884,3 +893,38 @@ def field_table(cls: type) -> str:
             f"| `{f.key}` | {f.spec.unit} | {default} | {allowed} | {f.spec.hint} |"
         )
     return "\n".join(rows)
+
+
+REFERENCE_TABLES: dict[str, type] = {
+    "Simulation": Simulation,
+    "Body": model.Body,
+    "Crank": Crank,
+    **{cls.__name__: cls for cls in EDGE_TYPES.values()},
+    **{cls.__name__: cls for cls in TORQUE_TYPES.values()},
+}
+"""Tables of docs/file-format.md, by the marker name ``<!-- fields:NAME -->``."""
+
+_MARKER = re.compile(r"(<!-- fields:(\w+) -->\n)(.*?)(\n<!-- /fields -->)", re.S)
+
+
+def update_reference(text: str) -> str:
+    """`text` with every ``<!-- fields:NAME --> ... <!-- /fields -->`` block regenerated."""
+
+    def table(m: re.Match[str]) -> str:
+        cls = REFERENCE_TABLES[m.group(2)]
+        return m.group(1) + field_table(cls) + m.group(4)
+
+    return _MARKER.sub(table, text)
+
+
+if __name__ == "__main__":  # python -m solver.fileformat docs/file-format.md
+    import sys
+
+    for doc in sys.argv[1:]:
+        with open(doc, encoding="utf-8") as fh:
+            old = fh.read()
+        new = update_reference(old)
+        if new != old:
+            with open(doc, "w", encoding="utf-8") as fh:
+                fh.write(new)
+        print(f"{doc}: {'updated' if new != old else 'up to date'}")
