@@ -275,6 +275,21 @@ class LumpedModel:
         self.j_c = _col([e.damping for e in jt])
         nonlinear_nodes.update(self.j_i.tolist() + self.j_j.tolist())
 
+        # scatter matrices (n x m): element forces -> node torques, one product per family
+        def scatter(i_idx, w_i, j_idx, w_j):
+            S = np.zeros((n, len(i_idx)))
+            for q, (i, j) in enumerate(zip(i_idx, j_idx)):
+                S[i, q] += w_i[q]
+                S[j, q] += w_j[q]
+            return S
+
+        ones = np.ones(len(nl_couplings))
+        self.cp_scatter = scatter(self.cp_i, -ones, self.cp_j, ones)
+        self.g_scatter = scatter(self.g_i, -self.g_ri[:, 0], self.g_j, self.g_rj[:, 0])
+        nj = len(jt)
+        self.j_scatter_from = scatter(self.j_i, np.ones(nj), self.j_j, np.zeros(nj))
+        self.j_scatter_to = scatter(self.j_i, np.zeros(nj), self.j_j, np.ones(nj))
+
         # ---- crank bodies
         cr = [(i, b.crank) for i, b in enumerate(d.bodies) if b.crank is not None]
         self.cr_idx = np.array([i for i, _ in cr], dtype=int)
@@ -347,8 +362,7 @@ class LumpedModel:
             dv = om[self.cp_i] - om[self.cp_j]
             elastic = self.cp_k * dl * np.where(self.cp_prog, 1.0 + (dl / self.cp_ref) ** 2, 1.0)
             T = elastic + self.cp_c * dv + self.cp_tf * np.tanh(dv / self.cp_vf)
-            np.add.at(tq, self.cp_i, -T)
-            np.add.at(tq, self.cp_j, T)
+            tq += self.cp_scatter @ T  # -T on from, +T on to
             if want_signals:
                 sig.update({f"{nm}.torque": T[q] for q, nm in enumerate(self.cp_names)})
 
@@ -358,17 +372,14 @@ class LumpedModel:
             dl = self.g_ri * thi - self.g_rj * th[self.g_j]
             dv = self.g_ri * om[self.g_i] - self.g_rj * om[self.g_j]
             k = self.g_k0 * (1.0 + self.g_eps * np.cos(self.g_z * thi + self.g_phase))
-            # dead zone of total width backlash; elastic force has the sign of the flank
-            elastic = np.where(
-                dl > self.g_half, k * (dl - self.g_half),
-                np.where(dl < -self.g_half, k * (dl + self.g_half), 0.0),
-            )
+            # dead zone of total width backlash: penetration on the drive flank (delta > b/2)
+            # or on the coast flank (delta < -b/2); the elastic force has the flank's sign
+            elastic = k * (np.maximum(dl - self.g_half, 0.0) - np.maximum(-dl - self.g_half, 0.0))
             bound = np.abs(elastic)  # = k p, p the penetration (0 in the gap)
             F_bl = elastic + np.clip(self.g_c * dv, -bound, bound)
             F_lin = k * dl + self.g_c * dv  # backlash 0: linear spring-damper
             F = np.where(self.g_has_backlash, F_bl, F_lin)
-            np.add.at(tq, self.g_i, -self.g_ri * F)
-            np.add.at(tq, self.g_j, self.g_rj * F)
+            tq += self.g_scatter @ F  # -r_from F on from, +r_to F on to
             if want_signals:
                 contact = np.where(
                     self.g_has_backlash,
@@ -383,8 +394,7 @@ class LumpedModel:
         if self.j_i.size:
             phi, dphi = cardan_angle(th[self.j_i], self.j_A)
             T = self.j_k * (phi - th[self.j_j]) + self.j_c * (dphi * om[self.j_i] - om[self.j_j])
-            np.add.at(tq, self.j_i, -dphi * T)
-            np.add.at(tq, self.j_j, T)
+            tq += self.j_scatter_from @ (-dphi * T) + self.j_scatter_to @ T
             if want_signals:
                 sig.update({f"{nm}.torque": T[q] for q, nm in enumerate(self.joint_names)})
 
