@@ -1,0 +1,310 @@
+"""The explorer application: one viser server, one shared session, one solver thread.
+
+Every browser tab sees the same session (``server.gui`` is shared): the same driveline,
+parameters, plots and baseline; a change made in one tab shows in all of them. Errors
+are notified in every connected tab.
+
+Threads:
+
+* viser's callback pool runs the widget callbacks. They validate the change with
+  ``Driveline.with_changes`` (cheap) and post a job to the worker; they never simulate.
+  ``_edit_lock`` serialises edit + post so the latest posted job holds every change.
+* the :class:`~explorer.worker.SolverWorker` thread runs the newest job in chunks and
+  renders partial results (through :class:`~explorer.views.PlotPanel`, only while its
+  generation is still current).
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import viser
+
+import solver
+
+from . import export, summary
+from .panels import ParameterPanel
+from .scene import DrivelineScene
+from .views import PlotPanel
+from .worker import Chunking, RunSpec, SolverWorker
+
+ASSETS = Path(__file__).resolve().parent.parent / "assets"
+"""Directory of the preset driveline files."""
+DEFAULT_PRESET = "locomotive"
+PLOTS_PANEL_WIDTH = 560
+CONTROL_PANEL_WIDTH = 380
+
+
+def preset_files(directory: Path = ASSETS) -> dict[str, Path]:
+    """Preset name (file stem) -> path, for every ``*.toml`` in `directory`, sorted."""
+    return {p.stem: p for p in sorted(directory.glob("*.toml"))}
+
+
+def natural_frequencies(driveline: Any) -> tuple[float, ...]:
+    """Natural frequencies [Hz] from ``solver.modes`` (empty when modal analysis is absent
+    or fails; rigid-body modes at 0 Hz dropped)."""
+    try:
+        freqs = solver.modes(driveline).frequencies
+    except Exception:
+        return ()
+    return tuple(float(f) for f in freqs if math.isfinite(f) and f > 1e-6)
+
+
+def without_backlash(driveline: Any) -> Any:
+    """The same driveline with every gear backlash set to 0."""
+    changes = {f"{g.name}.backlash": 0.0 for g in driveline.gears}
+    return driveline.with_changes(changes) if changes else driveline
+
+
+@dataclass
+class Options:
+    """Start-up options.
+
+    Attributes:
+        envmap: show the environment map (off in e2e tests: software WebGL is slow).
+        chunking: chunk sizes of the background solver.
+    """
+
+    envmap: bool = True
+    chunking: Chunking | None = None
+
+
+class Explorer:
+    """The what-if explorer on a running viser server.
+
+    Args:
+        server: a started ``viser.ViserServer``.
+        preset: path of the driveline file shown first.
+        presets: preset name -> path for the dropdown (default: every ``assets/*.toml``).
+    """
+
+    def __init__(self, server: viser.ViserServer, preset: Path, *,
+                 presets: dict[str, Path] | None = None, options: Options | None = None) -> None:
+        self.server = server
+        self.options = options or Options()
+        self.presets = dict(presets or preset_files())
+        preset = Path(preset)
+        if preset.stem not in self.presets or self.presets[preset.stem] != preset:
+            self.presets[preset.stem] = preset
+        self._edit_lock = threading.RLock()
+        self._frequencies: dict[Any, tuple[float, ...]] = {}
+        self.preset_name = ""
+        self.base: Any = None
+        """The driveline as loaded from its file."""
+        self.changes: dict[str, float] = {}
+        """User changes on top of :attr:`base` (``"mesh2.backlash": 0.0``), SI."""
+        self.driveline: Any = None
+        """The driveline currently asked for (base + changes, validated)."""
+        self._baseline_wanted: tuple[str, Any] | None = None
+        self._started: dict[int, float] = {}
+        self.errors: list[str] = []
+        """Every error message shown to the user (for tests)."""
+
+        self._configure(server)
+        self._build_gui(server.gui)
+        self.scene = DrivelineScene(server.scene)
+        self.worker = SolverWorker(solver.Run, self, chunking=self.options.chunking)
+        self.load_preset(preset.stem)
+
+    # -- construction --------------------------------------------------------------------
+    def _configure(self, server: viser.ViserServer) -> None:
+        server.request_share_url = lambda *a, **k: None  # never reach the share service
+        server.gui.configure_theme(show_share_button=False, control_width="large",
+                                   brand_color=(31, 95, 191))
+        if not self.options.envmap:
+            server.scene.configure_environment_map(None)
+
+    def _build_gui(self, gui: viser.GuiApi) -> None:
+        gui.main_panel.dock_right()
+        gui.main_panel.set_width(CONTROL_PANEL_WIDTH)
+        self.preset_select = gui.add_dropdown("preset", tuple(self.presets),
+                                              hint="driveline files in assets/")
+        self.preset_select.on_update(self._on_preset)
+        self.about = gui.add_markdown("")
+        self.progress = gui.add_progress_bar(0.0, animated=False)
+        self.status = gui.add_markdown("starting…")
+        self.pin_button = gui.add_button("Pin as baseline", icon=viser.Icon.PIN,
+                                         hint="keep the current result and overlay it on every plot")
+        self.compare_button = gui.add_button("Compare without backlash",
+                                             icon=viser.Icon.ARROWS_DIFF,
+                                             hint="run with every gear backlash = 0 as the baseline")
+        self.clear_button = gui.add_button("Clear baseline", icon=viser.Icon.X, color="gray")
+        self.pin_button.on_click(lambda ev: self.pin_baseline())
+        self.compare_button.on_click(lambda ev: self.compare_without_backlash())
+        self.clear_button.on_click(lambda ev: self.clear_baseline())
+        self.parameters = ParameterPanel(gui, self._on_parameter)
+        with gui.add_folder("Export", expand_by_default=False):
+            for label, kind in (("Results as CSV", "csv"), ("Results as NPZ", "npz"),
+                                ("Plots as HTML", "html")):
+                b = gui.add_button(label, icon=viser.Icon.DOWNLOAD)
+                b.on_click(lambda ev, kind=kind: self._on_export(kind, ev.client))
+
+        self.plot_window = gui.add_panel()
+        with self.plot_window.add_tab("Plots", viser.Icon.CHART_LINE):
+            self.view = PlotPanel(gui, self._on_selection)
+        with self.plot_window.add_tab("Summary", viser.Icon.TABLE):
+            self.view.attach_table(gui.add_markdown("(no result yet)"))
+        self.plot_window.dock_left()
+        self.plot_window.set_width(PLOTS_PANEL_WIDTH)
+
+    # -- user actions (viser callback threads) -----------------------------------------------
+    def load_preset(self, name: str) -> bool:
+        """Load preset `name`, rebuild the panels and start its run."""
+        with self._edit_lock:
+            try:
+                base = solver.load(self.presets[name])
+            except Exception as exc:
+                self.notify("Cannot load preset", f"{name}: {exc}")
+                return False
+            self.base, self.changes, self.driveline = base, {}, base
+            self.preset_name = name
+            self._baseline_wanted = None
+            if self.preset_select.value != name:
+                self.preset_select.value = name
+            self.about.content = summary.driveline_markdown(base, self._frequencies.get(base))
+            self.view.select_driveline(base)
+            self.view.update(driveline=base, result=None, baseline=None, complete=False,
+                             frequencies=self._frequencies.get(base, ()))
+            self.parameters.show(base)
+            self.scene.show(base)
+            self._post()
+            return True
+
+    def _on_preset(self, event: viser.GuiEvent) -> None:
+        if event.target.value != self.preset_name:
+            self.load_preset(event.target.value)
+
+    def _on_parameter(self, path: str, value: float, client: Any) -> None:
+        self.set_parameter(path, value)
+
+    def set_parameter(self, path: str, value: float) -> bool:
+        """Change one field (SI) and re-run; a refused value is notified, nothing else changes."""
+        with self._edit_lock:
+            self.changes[path] = value
+            try:
+                driveline = self.base.with_changes(self.changes)
+            except Exception as exc:
+                self.notify("Invalid value", str(exc))
+                return False
+            self.driveline = driveline
+            self._post()
+            return True
+
+    def pin_baseline(self) -> None:
+        """Keep what is on screen as the baseline of every plot."""
+        shown = self.view.shown
+        if shown.result is None:
+            return
+        self.view.update(baseline=shown.result, baseline_label="pinned")
+
+    def compare_without_backlash(self) -> None:
+        """Run the current driveline with all gear backlash = 0 as the baseline."""
+        with self._edit_lock:
+            try:
+                reference = without_backlash(self.driveline)
+            except Exception as exc:
+                self.notify("Cannot compare", str(exc))
+                return
+            self._baseline_wanted = ("without backlash", reference)
+            self._post()
+
+    def clear_baseline(self) -> None:
+        with self._edit_lock:
+            self._baseline_wanted = None
+        self.view.update(baseline=None, baseline_label="")
+
+    def _on_selection(self) -> None:
+        self.view.rerender()
+
+    def _on_export(self, kind: str, client: Any) -> None:
+        shown = self.view.shown
+        if shown.result is None:
+            self.notify("Nothing to export", "no result yet", color="yellow")
+            return
+        stem = shown.driveline.name
+        if kind == "csv":
+            name, data = export.result_csv(shown.result, stem)
+        elif kind == "npz":
+            name, data = export.result_npz(shown.result, stem)
+        else:
+            name, data = export.plots_html(self.view.figures(shown), f"{stem} plots")
+        target = client if client is not None else self.server
+        target.send_file_download(name, data)
+
+    # -- jobs ---------------------------------------------------------------------------
+    def _post(self) -> int:
+        runs = [RunSpec("current", self.driveline)]
+        if self._baseline_wanted is not None:
+            label, driveline = self._baseline_wanted
+            runs.append(RunSpec("baseline", driveline, label))
+        gen = self.worker.post(runs)
+        self._started[gen] = time.perf_counter()
+        self.progress.animated = True
+        return gen
+
+    # -- Sink: called from the worker thread --------------------------------------------------
+    def partial(self, generation: int, run: RunSpec, result: Any, fraction: float) -> None:
+        publish = lambda show: self.worker.publish_if_current(generation, show)  # noqa: E731
+        if run.tag == "current" and self.worker.is_current(generation):
+            self.view.update(publish, driveline=run.driveline, result=result, complete=False,
+                             frequencies=self._frequencies.get(run.driveline, ()))
+        self.worker.publish_if_current(generation, lambda: self._progress(fraction))
+
+    def finished(self, generation: int, run: RunSpec, result: Any) -> None:
+        if not self.worker.is_current(generation):
+            return
+        publish = lambda show: self.worker.publish_if_current(generation, show)  # noqa: E731
+        if run.tag == "current":
+            freqs = self._modes(run.driveline)
+            if self.view.update(publish, driveline=run.driveline, result=result, complete=True,
+                                frequencies=freqs):
+                self.about.content = summary.driveline_markdown(run.driveline, freqs)
+                wall = time.perf_counter() - self._started.get(generation, time.perf_counter())
+                self.status.content = (f"{run.driveline.simulation.duration:g} s simulated in "
+                                       f"{wall:.2f} s")
+        elif run.tag == "baseline":
+            if self.view.update(publish, baseline=result, baseline_label=run.label):
+                with self._edit_lock:
+                    if self._baseline_wanted and self._baseline_wanted[1] == run.driveline:
+                        self._baseline_wanted = None
+
+    def failed(self, generation: int, run: RunSpec | None, error: BaseException) -> None:
+        if not self.worker.is_current(generation):
+            return
+        self.notify("Simulation failed", f"{type(error).__name__}: {error}")
+        self.worker.publish_if_current(generation, lambda: setattr(
+            self.status, "content", f"**run failed**, showing the previous result: {error}"))
+
+    def idle(self, generation: int) -> None:
+        def done() -> None:
+            self.progress.value = 100.0
+            self.progress.animated = False
+        self.worker.publish_if_current(generation, done)
+        self._started.pop(generation - 16, None)
+
+    def _progress(self, fraction: float) -> None:
+        self.progress.value = round(100.0 * fraction, 1)
+        self.status.content = f"running… {100 * fraction:.0f} %"
+
+    def _modes(self, driveline: Any) -> tuple[float, ...]:
+        if driveline not in self._frequencies:
+            self._frequencies[driveline] = natural_frequencies(driveline)
+        return self._frequencies[driveline]
+
+    # -- notifications ----------------------------------------------------------------------
+    def notify(self, title: str, body: str, *, color: str = "red") -> None:
+        """A notification in every connected browser tab."""
+        self.errors.append(f"{title}: {body}")
+        for client in self.server.get_clients().values():
+            try:
+                client.add_notification(title, body, color=color, auto_close_seconds=10.0)
+            except Exception:
+                pass
+
+    def stop(self) -> None:
+        self.worker.stop()

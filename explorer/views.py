@@ -1,0 +1,161 @@
+"""The plot panel: what to plot (element, body, log amplitude), the three plots, the table.
+
+:class:`PlotPanel` owns its widgets and turns a displayed result into figures
+(:mod:`explorer.plots`) and the summary table (:mod:`explorer.summary`). It never
+simulates. :meth:`PlotPanel.render` may be called from the worker thread and from viser's
+callback threads; a lock keeps one render at a time so the figures on screen always match
+one (result, selection) pair.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import threading
+from dataclasses import dataclass, field
+from typing import Any, Callable, Sequence
+
+import plotly.graph_objects as go
+import viser
+
+from . import plots, summary
+
+PLOT_BUCKETS = 600
+"""Pixel buckets per trace: the plot panel is about 560 px wide; <= 1200 points a trace."""
+PLOT_ASPECT = 2.0
+"""Width / height of each plot in the panel."""
+
+
+@dataclass
+class Shown:
+    """What the plots currently show.
+
+    Attributes:
+        driveline: the driveline the result belongs to.
+        result: the current result (partial while running).
+        baseline: the pinned result, or None.
+        baseline_label: what the baseline is ("pinned", "without backlash").
+        frequencies: natural frequencies [Hz] of `driveline`, possibly empty.
+        complete: the result covers the whole run.
+    """
+
+    driveline: Any = None
+    result: Any = None
+    baseline: Any = None
+    baseline_label: str = ""
+    frequencies: Sequence[float] = field(default_factory=tuple)
+    complete: bool = False
+
+
+class PlotPanel:
+    """Selection widgets, plots and summary table; built inside the current container.
+
+    Args:
+        gui: ``server.gui``.
+        on_selection: called after the user changed what is plotted (re-render).
+    """
+
+    def __init__(self, gui: viser.GuiApi, on_selection: Callable[[], None]) -> None:
+        self._gui = gui
+        self._lock = threading.RLock()
+        self.shown = Shown()
+        self.element = gui.add_dropdown("torque of", ("—",), hint="element whose torque is plotted")
+        self.body = gui.add_dropdown("acceleration of", ("—",),
+                                     hint="body whose angular acceleration is plotted")
+        self.log_amplitude = gui.add_checkbox("log amplitude", True,
+                                              hint="logarithmic amplitude axis of the spectrum")
+        self.torque_plot = gui.add_plotly(plots.empty_figure("torque"), aspect=PLOT_ASPECT)
+        self.spectrum_plot = gui.add_plotly(plots.empty_figure("spectrum"), aspect=PLOT_ASPECT)
+        self.acceleration_plot = gui.add_plotly(plots.empty_figure("angular acceleration"),
+                                                aspect=PLOT_ASPECT)
+        self._quiet = 0
+        for h in (self.element, self.body, self.log_amplitude):
+            h.on_update(lambda _ev: None if self._quiet else on_selection())
+
+    def attach_table(self, table: Any) -> None:
+        """The markdown handle that shows the summary table (lives in another tab)."""
+        self.table = table
+
+    def select_driveline(self, driveline: Any) -> None:
+        """Fill the dropdowns for `driveline` and pick the defaults (second gear stage)."""
+        elements = summary.torque_elements(driveline) or ["—"]
+        bodies = summary.moving_bodies(driveline) or ["—"]
+        default = summary.default_torque_element(driveline) or elements[0]
+        edge = next((e for e in driveline.edges() if e.name == default), None)
+        body = edge.to if edge is not None and edge.to in bodies else bodies[0]
+        with self._lock:
+            self._quiet += 1
+            try:
+                self.element.options = elements
+                self.element.value = default
+                self.body.options = bodies
+                self.body.value = body
+            finally:
+                self._quiet -= 1
+
+    def figures(self, shown: Shown | None = None) -> list[go.Figure]:
+        """The three figures for `shown` (default: what is on screen) and the selection."""
+        s = shown or self.shown
+        if s.result is None:
+            return [plots.empty_figure("torque"), plots.empty_figure("spectrum"),
+                    plots.empty_figure("angular acceleration")]
+        duration = s.driveline.simulation.duration
+        element, body = self.element.value, self.body.value
+        return [
+            plots.torque_figure(s.result, element, baseline=s.baseline, duration=duration,
+                                buckets=PLOT_BUCKETS),
+            plots.spectrum_figure(s.result, element, baseline=s.baseline,
+                                  log_amplitude=bool(self.log_amplitude.value),
+                                  natural_frequencies=s.frequencies, buckets=PLOT_BUCKETS),
+            plots.acceleration_figure(s.result, body, baseline=s.baseline, duration=duration,
+                                      buckets=PLOT_BUCKETS),
+        ]
+
+    def render(self, shown: Shown, publish: Callable[[Callable[[], None]], bool] | None = None,
+               ) -> bool:
+        """Build the figures for `shown` and put them on screen.
+
+        Args:
+            shown: what to display.
+            publish: ``publish(show) -> bool`` runs ``show`` only if the result is still
+                current (``SolverWorker.publish_if_current`` bound to a generation); None
+                shows unconditionally.
+
+        Returns:
+            whether the figures were displayed.
+        """
+        with self._lock:
+            figs = self.figures(shown)
+            table = None
+            if shown.complete and shown.result is not None:
+                rows = summary.torque_rows(shown.result, shown.driveline)
+                base = (summary.torque_rows(shown.baseline, shown.driveline)
+                        if shown.baseline is not None else None)
+                table = summary.result_markdown(rows, base)
+
+            def show() -> None:
+                self.shown = shown
+                self.torque_plot.figure = figs[0]
+                self.spectrum_plot.figure = figs[1]
+                self.acceleration_plot.figure = figs[2]
+                if table is not None and getattr(self, "table", None) is not None:
+                    label = f"\n\nbaseline: {shown.baseline_label}" if shown.baseline is not None else ""
+                    self.table.content = table + label
+
+            if publish is None:
+                show()
+                return True
+            return publish(show)
+
+    def update(self, publish: Callable[[Callable[[], None]], bool] | None = None,
+               **changes: Any) -> bool:
+        """Render what is shown with some fields of :class:`Shown` replaced.
+
+        The replacement happens under the panel lock, so a baseline pinned from one thread
+        and a partial result published from another never overwrite each other.
+        """
+        with self._lock:
+            return self.render(dataclasses.replace(self.shown, **changes), publish)
+
+    def rerender(self) -> None:
+        """Render what is shown again (after a selection change)."""
+        self.update()
