@@ -382,6 +382,25 @@ def _shaft_profile(tl: float, tr: float, g: float, amp: float, xi: np.ndarray) -
     return (tl * np.sin(g * (1.0 - xi)) + tr * np.sin(g * xi)) / math.sin(g)
 
 
+def _interior_peak(tl: float, tr: float, g: float, amp: float) -> float:
+    """Signed value of largest magnitude of the shaft profile on 0 <= x/l <= 1 (exact).
+
+    theta(xi) = P cos(g xi) + Q sin(g xi) = R cos(g xi - phi), P = tl,
+    Q = (tr - tl cos g) / sin g: the peak is +-R where g xi = phi + n pi lies inside [0, g].
+    """
+    if amp != 0.0:
+        return amp if g >= math.pi / 2 else amp * math.sin(g)
+    best = tl if abs(tl) >= abs(tr) else tr
+    if abs(g) < 1e-6:
+        return best
+    P, Q = tl, (tr - tl * math.cos(g)) / math.sin(g)
+    R, phi = math.hypot(P, Q), math.atan2(Q, P)
+    n = math.ceil(-phi / math.pi)  # smallest n with phi + n pi >= 0
+    if phi + n * math.pi <= g:
+        return R * (1.0 if n % 2 == 0 else -1.0)
+    return best
+
+
 def _shaft_energy_forms(g: float) -> tuple[float, float, float, float]:
     """Dimensionless strain (C, E) and mass (A, B) integrals of the exact shaft shape.
 
@@ -740,17 +759,15 @@ def _mass_product(lin: _Linear, w: float, v: np.ndarray, u: np.ndarray) -> float
 def _one_shape(lin: _Linear, w: float, v: np.ndarray, amps: dict[int, float],
                names: tuple[str, ...], d: Driveline):
     # normalise: max |angle| over bodies and shaft interiors = 1, largest positive
-    xi = np.linspace(0.0, 1.0, 65)
     peak, peak_val = 0.0, 1.0
     for x in v:
         if abs(x) > peak:
             peak, peak_val = abs(x), x
     for i, s in enumerate(lin.shafts):
         tl, tr = _end_angles(lin, v, s)
-        prof = _shaft_profile(tl, tr, w * s.tau, amps.get(i, 0.0), xi)
-        j = int(np.argmax(np.abs(prof)))
-        if abs(prof[j]) > peak * (1 + 1e-12):
-            peak, peak_val = abs(prof[j]), prof[j]
+        val = _interior_peak(tl, tr, w * s.tau, amps.get(i, 0.0))
+        if abs(val) > peak * (1 + 1e-12):
+            peak, peak_val = abs(val), val
     v = v / peak_val
     amps = {i: a / peak_val for i, a in amps.items()}
 
