@@ -373,7 +373,7 @@ def _build(data: dict[str, Any]) -> Driveline:
     sim = data.get("simulation", {})
     if not isinstance(sim, dict):
         raise _err(f"got {_show(sim)} ({_type_name(sim)}), must be a table [simulation]", field="simulation")
-    simulation = Simulation(**_convert_table(sim, Simulation, "[simulation]"))
+    simulation = Simulation(**_convert_table(sim, Simulation, "simulation"))
     if (
         simulation.time_step is not None
         and simulation.output_step is not None
@@ -382,7 +382,7 @@ def _build(data: dict[str, Any]) -> Driveline:
         raise _err(
             f"got {simulation.output_step!r}, must be >= time_step {simulation.time_step!r} [s] "
             "(results are sampled at whole steps)",
-            "[simulation]", "output_step",
+            "simulation", "output_step",
         )
 
     elements: dict[str, list[Any]] = {s: [] for s in SECTIONS}
@@ -781,8 +781,8 @@ def _apply(d: Driveline, changes: dict[str, Any]) -> Driveline:
         head, key, rest = parts[0], parts[1], parts[2:]
         if head == "simulation":
             if rest:
-                raise _err(f"got {path!r}: [simulation] has no nested fields", "[simulation]", ".".join(parts[1:]))
-            _set(data["simulation"], Simulation, key, value, "[simulation]", key)
+                raise _err(f"got {path!r}: [simulation] has no nested fields", "simulation", ".".join(parts[1:]))
+            _set(data["simulation"], Simulation, key, value, "simulation", key)
             continue
         found = None
         for section in SECTIONS:

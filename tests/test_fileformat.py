@@ -260,7 +260,7 @@ def test_above_maximum():
 
 def test_duration_must_be_positive():
     msg = error_of(edit("duration = 0.5", "duration = -1"))
-    assert msg == "test.toml: [simulation]: field 'duration': got -1.0, must be > 0 [s]"
+    assert msg == "test.toml: simulation: field 'duration': got -1.0, must be > 0 [s]"
 
 
 def test_choice_refused_with_suggestion():
@@ -372,7 +372,7 @@ def test_engine_orders_amplitudes_lengths():
 
 def test_output_step_below_time_step():
     msg = error_of(edit("output_step = 1e-4", "output_step = 1e-6"))
-    assert "[simulation]" in msg and "field 'output_step'" in msg
+    assert "simulation: field 'output_step'" in msg
     assert "got 1e-06" in msg and ">= time_step 1e-05" in msg
 
 
@@ -534,7 +534,7 @@ def test_with_changes_unknown_element_and_field():
         d.with_changes({"g2.backlash": 0.0})
     with pytest.raises(DrivelineError, match=r"gears 'g1': field 'backlsh': unknown field.*did you mean 'backlash'"):
         d.with_changes({"g1.backlsh": 0.0})
-    with pytest.raises(DrivelineError, match=r"\[simulation\]: field 'duraton'"):
+    with pytest.raises(DrivelineError, match=r"test.toml: simulation: field 'duraton'"):
         d.with_changes({"simulation.duraton": 1.0})
     with pytest.raises(DrivelineError, match="element.field"):
         d.with_changes({"backlash": 0.0})
