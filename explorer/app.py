@@ -252,7 +252,7 @@ class Explorer:
         publish = lambda show: self.worker.publish_if_current(generation, show)  # noqa: E731
         if run.tag == "current" and self.worker.is_current(generation):
             self.view.update(publish, driveline=run.driveline, result=result, complete=False,
-                             frequencies=self._frequencies.get(run.driveline, ()))
+                             generation=generation, frequencies=self._frequencies.get(run.driveline, ()))
         self.worker.publish_if_current(generation, lambda: self._progress(fraction))
 
     def finished(self, generation: int, run: RunSpec, result: Any) -> None:
@@ -262,7 +262,7 @@ class Explorer:
         if run.tag == "current":
             freqs = self._modes(run.driveline)
             if self.view.update(publish, driveline=run.driveline, result=result, complete=True,
-                                frequencies=freqs):
+                                generation=generation, frequencies=freqs):
                 self.about.content = summary.driveline_markdown(run.driveline, freqs)
                 wall = time.perf_counter() - self._started.get(generation, time.perf_counter())
                 self.status.content = (f"{run.driveline.simulation.duration:g} s simulated in "

@@ -229,6 +229,8 @@ def spectrum_figure(
         yaxis["type"] = "log"
         yaxis["exponentformat"] = "power"
     fig = _figure(traces, title=f"{element}: torque spectrum", xaxis=xaxis, yaxis=yaxis)
+    top = max_frequency or max((float(tr.x[-1]) for tr in traces if tr.x.size), default=0.0)
+    natural_frequencies = [f for f in natural_frequencies if np.isfinite(f) and 0 < f <= top]
     shapes = [
         dict(type="line", xref="x", yref="paper", x0=f, x1=f, y0=0, y1=1,
              line=dict(color=MODE_COLOR, width=1, dash="dot"))

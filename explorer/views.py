@@ -21,8 +21,8 @@ from . import plots, summary
 
 PLOT_BUCKETS = 600
 """Pixel buckets per trace: the plot panel is about 560 px wide; <= 1200 points a trace."""
-PLOT_ASPECT = 2.0
-"""Width / height of each plot in the panel."""
+PLOT_ASPECT = 0.5
+"""Height / width of each plot in the panel (viser sizes plots as height = width * aspect)."""
 
 
 @dataclass
@@ -36,6 +36,9 @@ class Shown:
         baseline_label: what the baseline is ("pinned", "without backlash").
         frequencies: natural frequencies [Hz] of `driveline`, possibly empty.
         complete: the result covers the whole run.
+        generation: the worker generation of `result` (0: none); written into every
+            figure's ``layout.meta`` so tests and the latency benchmark can tell, in the
+            page, which request a plot shows.
     """
 
     driveline: Any = None
@@ -44,6 +47,7 @@ class Shown:
     baseline_label: str = ""
     frequencies: Sequence[float] = field(default_factory=tuple)
     complete: bool = False
+    generation: int = 0
 
 
 class PlotPanel:
@@ -100,7 +104,7 @@ class PlotPanel:
                     plots.empty_figure("angular acceleration")]
         duration = s.driveline.simulation.duration
         element, body = self.element.value, self.body.value
-        return [
+        figs = [
             plots.torque_figure(s.result, element, baseline=s.baseline, duration=duration,
                                 buckets=PLOT_BUCKETS),
             plots.spectrum_figure(s.result, element, baseline=s.baseline,
@@ -109,6 +113,11 @@ class PlotPanel:
             plots.acceleration_figure(s.result, body, baseline=s.baseline, duration=duration,
                                       buckets=PLOT_BUCKETS),
         ]
+        t_end = float(s.result.t[-1]) if len(s.result.t) else 0.0
+        for fig in figs:
+            fig.update_layout(meta={"generation": s.generation, "complete": s.complete,
+                                    "t_end": t_end})
+        return figs
 
     def render(self, shown: Shown, publish: Callable[[Callable[[], None]], bool] | None = None,
                ) -> bool:

@@ -1,0 +1,279 @@
+"""The explorer's background solver, without a browser or the real kernel.
+
+A fake run sleeps a little per chunk, so the tests control timing: latest request wins,
+a newer request cancels a running one at its next chunk boundary, a stale result is never
+published, an error reaches the sink and the worker keeps working.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from dataclasses import dataclass
+
+import pytest
+
+from explorer.worker import Chunking, RunSpec, SolverWorker
+
+
+@dataclass(frozen=True)
+class FakeDriveline:
+    name: str
+    duration: float = 1.0
+    fail_at: float | None = None  # simulated time [s] where the run raises
+
+    @property
+    def simulation(self):
+        return self
+
+
+class FakeRun:
+    """``solver.Run`` look-alike: `wall_per_second` wall seconds per simulated second."""
+
+    wall_per_second = 0.05
+
+    def __init__(self, driveline: FakeDriveline) -> None:
+        self.driveline = driveline
+        self.time = 0.0
+        self.duration = driveline.duration
+        self.chunks: list[float] = []
+
+    @property
+    def done(self) -> bool:
+        return self.time >= self.duration - 1e-12
+
+    def advance(self, seconds: float) -> None:
+        seconds = min(seconds, self.duration - self.time)
+        time.sleep(seconds * self.wall_per_second)
+        self.chunks.append(seconds)
+        if self.driveline.fail_at is not None and self.time + seconds >= self.driveline.fail_at:
+            raise ValueError(f"diverged at t = {self.driveline.fail_at}")
+        self.time += seconds
+
+    def result(self):
+        return ("result", self.driveline.name, round(self.time, 9))
+
+
+class RecordingSink:
+    """Collects what the worker sends; 'displays' only current generations."""
+
+    def __init__(self) -> None:
+        self.worker: SolverWorker | None = None
+        self.events: list[tuple] = []
+        self.displayed: list[tuple] = []
+        self.lock = threading.Lock()
+        self.idle_event = threading.Event()
+
+    def _show(self, generation, what):
+        assert self.worker is not None
+        self.worker.publish_if_current(generation, lambda: self.displayed.append((generation, what)))
+
+    def partial(self, generation, run, result, fraction):
+        with self.lock:
+            self.events.append(("partial", generation, run.tag, result, fraction))
+        self._show(generation, result)
+
+    def finished(self, generation, run, result):
+        with self.lock:
+            self.events.append(("finished", generation, run.tag, result))
+        self._show(generation, result)
+
+    def failed(self, generation, run, error):
+        with self.lock:
+            self.events.append(("failed", generation, run.tag if run else None, str(error)))
+
+    def idle(self, generation):
+        with self.lock:
+            self.events.append(("idle", generation))
+        self.idle_event.set()
+
+    def of(self, kind):
+        with self.lock:
+            return [e for e in self.events if e[0] == kind]
+
+
+@pytest.fixture()
+def made():
+    return []
+
+
+@pytest.fixture()
+def worker(made):
+    sink = RecordingSink()
+
+    def make_run(d):
+        run = FakeRun(d)
+        made.append(run)
+        return run
+
+    w = SolverWorker(make_run, sink, chunking=Chunking(first=0.05, first_wall=0.005, largest=0.1,
+                                                     target_wall=0.005, publish_interval=0.0))
+    sink.worker = w
+    yield w, sink
+    w.stop()
+
+
+def test_one_request_runs_to_the_end_and_publishes_partials(worker):
+    w, sink = worker
+    gen = w.post([RunSpec("current", FakeDriveline("a"))])
+    assert w.wait_idle(5)
+    finished = sink.of("finished")
+    assert finished == [("finished", gen, "current", ("result", "a", 1.0))]
+    partials = sink.of("partial")
+    assert len(partials) >= 3, "partial results are published so plots fill in"
+    fractions = [p[4] for p in partials]
+    assert fractions == sorted(fractions) and 0 < fractions[0] < 1
+    assert sink.displayed[-1] == (gen, ("result", "a", 1.0))
+
+
+def test_first_chunk_is_small(worker, made):
+    w, _ = worker
+    w.post([RunSpec("current", FakeDriveline("a"))])
+    assert w.wait_idle(5)
+    assert made[0].chunks[0] == pytest.approx(0.05)
+
+
+def test_first_chunk_sized_from_measured_speed(worker, made):
+    w, _ = worker
+    w.post([RunSpec("current", FakeDriveline("a"))])
+    assert w.wait_idle(5)
+    w.post([RunSpec("current", FakeDriveline("a", duration=0.9))])
+    assert w.wait_idle(5)
+    # 0.05 wall s per simulated s -> 20 sim s / s; first_wall 5 ms -> about 0.1 s simulated
+    assert 0.02 < made[1].chunks[0] <= 0.1 + 1e-12
+
+
+def test_latest_request_wins_and_burst_collapses(worker, made):
+    w, sink = worker
+    FakeRun.wall_per_second = 0.5  # 0.5 s wall per run of 1 s
+    try:
+        gens = [w.post([RunSpec("current", FakeDriveline(f"d{i}"))]) for i in range(20)]
+        assert w.wait_idle(10)
+    finally:
+        FakeRun.wall_per_second = 0.05
+    finished = sink.of("finished")
+    assert [f[1] for f in finished] == [gens[-1]]
+    assert finished[0][3][1] == "d19"
+    assert len(made) <= 2, f"a burst of posts must not run every request ({len(made)} runs)"
+
+
+def test_newer_request_cancels_running_one_at_chunk_boundary(worker, made):
+    w, sink = worker
+    FakeRun.wall_per_second = 1.0  # 1 s per simulated second: a long run
+    try:
+        w.post([RunSpec("current", FakeDriveline("slow", duration=5.0))])
+        time.sleep(0.15)
+        t0 = time.perf_counter()
+        gen = w.post([RunSpec("current", FakeDriveline("fast", duration=0.05))])
+        FakeRun.wall_per_second = 0.05
+        assert w.wait_idle(5)
+        elapsed = time.perf_counter() - t0
+    finally:
+        FakeRun.wall_per_second = 0.05
+    slow = made[0]
+    assert slow.time < 1.0, "the slow run was stopped long before its end"
+    assert elapsed < 0.5
+    assert [f[1:3] for f in sink.of("finished")] == [(gen, "current")]
+
+
+def test_stale_result_is_never_displayed(worker):
+    w, sink = worker
+    FakeRun.wall_per_second = 0.3
+    try:
+        for i in range(5):
+            w.post([RunSpec("current", FakeDriveline(f"d{i}"))])
+            time.sleep(0.03)
+        last = w.post([RunSpec("current", FakeDriveline("last"))])
+        assert w.wait_idle(10)
+    finally:
+        FakeRun.wall_per_second = 0.05
+    # every display happened while its generation was the newest, so after the last post
+    # only 'last' may be displayed; displayed generations never go backwards
+    gens = [g for g, _ in sink.displayed]
+    assert gens == sorted(gens)
+    assert sink.displayed[-1] == (last, ("result", "last", 1.0))
+
+
+def test_publish_if_current_blocks_post_during_display(worker):
+    w, _ = worker
+    gen = w.post([])
+    assert w.wait_idle(5)
+    entered, release = threading.Event(), threading.Event()
+    posted = []
+
+    def slow_show():
+        entered.set()
+        release.wait(2)
+
+    t = threading.Thread(target=lambda: w.publish_if_current(gen, slow_show))
+    t.start()
+    entered.wait(2)
+    p = threading.Thread(target=lambda: posted.append(w.post([])))
+    p.start()
+    time.sleep(0.05)
+    assert not posted, "post waits while a current result is being displayed"
+    release.set()
+    t.join(2)
+    p.join(2)
+    assert posted and not w.is_current(gen)
+
+
+def test_error_reaches_sink_and_worker_keeps_working(worker):
+    w, sink = worker
+    bad = w.post([RunSpec("current", FakeDriveline("bad", fail_at=0.3))])
+    assert w.wait_idle(5)
+    assert sink.of("failed") == [("failed", bad, "current", "diverged at t = 0.3")]
+    assert not [f for f in sink.of("finished") if f[1] == bad]
+    good = w.post([RunSpec("current", FakeDriveline("good"))])
+    assert w.wait_idle(5)
+    assert sink.of("finished")[-1][1] == good
+
+
+def test_error_in_constructor_is_reported(made):
+    sink = RecordingSink()
+
+    def make_run(d):
+        raise RuntimeError("cannot assemble")
+
+    w = SolverWorker(make_run, sink)
+    sink.worker = w
+    try:
+        gen = w.post([RunSpec("current", FakeDriveline("x"))])
+        assert w.wait_idle(5)
+        assert sink.of("failed") == [("failed", gen, "current", "cannot assemble")]
+    finally:
+        w.stop()
+
+
+def test_job_of_two_runs_and_cache(worker, made):
+    w, sink = worker
+    a, b = FakeDriveline("a"), FakeDriveline("b", duration=0.5)
+    gen = w.post([RunSpec("current", a), RunSpec("baseline", b, "without backlash")])
+    assert w.wait_idle(5)
+    assert [f[2] for f in sink.of("finished") if f[1] == gen] == ["current", "baseline"]
+    fractions = [p[4] for p in sink.of("partial") if p[1] == gen]
+    assert max(fractions) <= 1.0 and any(f > 0.5 for f in fractions)
+    n = len(made)
+    gen2 = w.post([RunSpec("current", a), RunSpec("baseline", b)])
+    assert w.wait_idle(5)
+    assert len(made) == n, "both drivelines came from the cache"
+    assert [f[2] for f in sink.of("finished") if f[1] == gen2] == ["current", "baseline"]
+
+
+def test_sink_bug_does_not_kill_worker(made):
+    class BadSink(RecordingSink):
+        def finished(self, generation, run, result):
+            raise RuntimeError("bug in the view")
+
+    sink = BadSink()
+    w = SolverWorker(FakeRun, sink)
+    sink.worker = w
+    try:
+        w.post([RunSpec("current", FakeDriveline("a", duration=0.1))])
+        assert w.wait_idle(5)
+        assert sink.of("failed")[-1][3] == "bug in the view"
+        w.post([RunSpec("current", FakeDriveline("b", duration=0.1))])
+        assert w.wait_idle(5)
+        assert sink.of("idle")[-1][1] == w.generation
+    finally:
+        w.stop()
