@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import os
 import sys
+import types
 
 import pytest
 
@@ -21,15 +22,23 @@ if _HERE not in sys.path:
 
 @pytest.fixture(scope="session")
 def sim():
-    """The `solver` package with its simulate/loads entry points (skip if not built yet)."""
+    """The solver's entry points (loads, load, simulate); skip if the kernel is not built yet.
+
+    The functions are resolved once here: ``solver.simulate`` is loaded lazily and, once the
+    submodule ``solver.simulate`` is imported, the package attribute of the same name can
+    end up naming the module instead of the function (tested separately in
+    test_physics_linear.py::test_public_entry_points_stay_callable).
+    """
     import solver
 
     try:
-        solver.simulate  # noqa: B018 - lazy import of solver.simulate
-        solver.loads  # noqa: B018
+        simulate = solver.simulate
+        loads, load = solver.loads, solver.load
     except (ImportError, AttributeError) as exc:  # the kernel is not written yet
         pytest.skip(f"solver.simulate not available yet: {exc!r}")
-    return solver
+    if not callable(simulate):
+        from solver.simulate import simulate
+    return types.SimpleNamespace(simulate=simulate, loads=loads, load=load, solver=solver)
 
 
 @pytest.fixture(scope="session")
