@@ -825,15 +825,25 @@ def add_cli_command(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument("--count", type=int, default=10, help="number of modes (default 10)")
     p.add_argument("--max-frequency", type=float, default=None,
                    help="list every mode below this frequency [Hz] instead")
+    p.add_argument("--set", action="append", metavar="NAME.FIELD=VALUE",
+                   help="change a field first, e.g. --set mesh1.backlash=0 (repeatable)")
     p.set_defaults(func=run_cli, handler=run_cli)
     return p
 
 
 def run_cli(args: argparse.Namespace) -> int:
     """Handler of the ``modes`` subcommand; DrivelineError propagates to the CLI."""
-    from .fileformat import load
+    sets = getattr(args, "set", None)
+    try:
+        from .cli import _load  # the CLI's loader applies --set like `run` and `check`
+    except ImportError:  # pragma: no cover - CLI not present
+        from .fileformat import load
 
-    d = load(args.file)
+        d = load(args.file)
+        if sets:
+            raise DrivelineError("--set needs solver.cli")
+    else:
+        d = _load(args.file, sets)
     if args.count is not None and args.count < 0:
         raise DrivelineError(f"--count = {args.count}: must be >= 0")
     m = modes(d, count=args.count, max_frequency=args.max_frequency)

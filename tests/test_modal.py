@@ -561,10 +561,12 @@ def test_car_like_model_frequencies_and_speed():
 
 
 def _simulate_or_skip():
-    import solver
-
+    # import the function from its module: once the submodule solver.simulate is imported,
+    # the package attribute solver.simulate is the module, not the function
     try:
-        return solver.simulate
+        from solver.simulate import simulate
+
+        return simulate
     except (ImportError, AttributeError) as exc:
         pytest.skip(f"solver.simulate not available yet: {exc}")
 
@@ -582,8 +584,15 @@ def test_free_vibration_fft_peaks_are_modes(name):
     # free vibration: no torques, an initial speed on one body
     import dataclasses
 
+    # crank bodies get their constant mean inertia: in a short free vibration the crank
+    # hardly turns, so its inertia stays at I(theta_0) instead of the mean (a 1.75 Hz shift
+    # of the 386 Hz mode was seen with the crank kept) -- that is physics, not modes()
     first = d.bodies[0]
-    bodies = tuple(dataclasses.replace(b, initial_speed=(1.0 if b is first else 0.0)) for b in d.bodies)
+    bodies = tuple(
+        dataclasses.replace(b, initial_speed=(1.0 if b is first else 0.0),
+                            inertia=crank_mean_inertia(b), crank=None)
+        for b in d.bodies
+    )
     couplings = tuple(dataclasses.replace(c, characteristic="linear") for c in d.couplings)
     d = dataclasses.replace(d, bodies=bodies, couplings=couplings, torques=())
     m = modes(d, max_frequency=2000.0)
@@ -596,9 +605,30 @@ def test_free_vibration_fft_peaks_are_modes(name):
         sig = s if sig is None else sig + s * (1 + 0.37 * len(b.name))  # mix all bodies
     f, a = spectrum(sig, dt)
     df = f[1] - f[0]
-    # local maxima above 1e-3 of the largest peak
-    peaks = [f[i] for i in range(1, len(a) - 1)
+    # local maxima above 1e-3 of the largest peak; the first 3 bins hold the window leakage
+    # of the rigid-body drift, not a mode
+    peaks = [f[i] for i in range(3, len(a) - 1)
              if a[i] > a[i - 1] and a[i] >= a[i + 1] and a[i] > 1e-3 * a.max() and f[i] < 2000]
+    assert peaks
     for p in peaks:
         # each clear FFT peak lies within the FFT resolution (+ leakage of one bin) of a mode
         assert np.min(np.abs(m.frequencies - p)) <= 1.5 * df, (p, m.frequencies)
+
+
+# --------------------------------------------------------------------------------------
+# command line
+
+
+def test_cli_modes_table(capsys):
+    cli = pytest.importorskip("solver.cli")
+    path = os.path.join(ASSETS, "two_disk_shaft.toml")
+    if not os.path.exists(path):
+        pytest.skip("assets/two_disk_shaft.toml not written yet")
+    assert cli.main(["modes", path, "--count", "3"]) == 0
+    out = capsys.readouterr().out
+    assert "415.74" in out and "1705.00" in out and "3249.66" in out
+    assert "strain 100 %" in out and "rigid-body" in out
+    # --set works like run/check; a bad one is a one-line error with status 2
+    assert cli.main(["modes", path, "--count", "1", "--set", "disk1.inertia=0.02"]) == 0
+    assert cli.main(["modes", path, "--set", "nobody.inertia=1"]) == 2
+    assert "error:" in capsys.readouterr().err
