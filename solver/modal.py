@@ -610,16 +610,13 @@ class _RootFinder:
 # main entry
 
 
-def modes(driveline: Driveline, count: int = 10, *, max_frequency: float | None = None,
-          points: int = 33) -> Modes:
+def modes(driveline: Driveline, count: int = 10, *, max_frequency: float | None = None) -> Modes:
     """Natural frequencies, mode shapes and damping estimates of the linearised driveline.
 
     Args:
         driveline: the model.
         count: number of elastic (non-zero) modes wanted, lowest first.
         max_frequency: if given [Hz], return every mode below it instead (count ignored).
-        points: unused for the computation; kept for API symmetry (shapes are analytic, use
-            ``ModeShape.shaft(name, n)``).
 
     Returns:
         :class:`Modes`. A lumped model (no shafts) has finitely many modes: fewer than
