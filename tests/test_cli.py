@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import glob
 import importlib
+import importlib.util
 import os
 import subprocess
 import sys
@@ -26,9 +27,10 @@ def run_cli(*args: str, timeout: float = 300) -> subprocess.CompletedProcess:
 
 
 def _simulate_available() -> bool:
+    # find_spec does not import solver.simulate: importing the submodule in this process
+    # would shadow the lazy `solver.simulate` function with the module for other tests.
     try:
-        importlib.import_module("solver.simulate")
-        return True
+        return importlib.util.find_spec("solver.simulate") is not None
     except ImportError:
         return False
 
