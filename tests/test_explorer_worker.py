@@ -277,3 +277,100 @@ def test_sink_bug_does_not_kill_worker(made):
         assert sink.of("idle")[-1][1] == w.generation
     finally:
         w.stop()
+
+
+# -- the worker inside the app (real solver, real viser server, no browser) ------------------
+
+ASSETS = __import__("pathlib").Path(__file__).resolve().parent.parent / "assets"
+
+
+class FakeClient:
+    def __init__(self) -> None:
+        self.notifications: list[tuple[str, str]] = []
+
+    def add_notification(self, title, body, **kwargs):
+        self.notifications.append((title, body))
+
+
+@pytest.fixture()
+def app():
+    solver = pytest.importorskip("solver")
+    try:
+        solver.Run, solver.load  # noqa: B018
+    except (ImportError, AttributeError) as exc:
+        pytest.skip(f"solver not ready: {exc}")
+    import viser
+
+    from explorer.app import Explorer
+
+    server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
+    client = FakeClient()
+    server.get_clients = lambda: {1: client}
+    try:
+        a = Explorer(server, ASSETS / "two_disk_shaft.toml")
+        a.client = client
+        assert a.worker.wait_idle(120)
+        yield a
+        a.stop()
+    finally:
+        server.stop()
+
+
+def test_app_first_result_and_summary(app):
+    shown = app.view.shown
+    assert shown.complete and shown.result is not None and shown.generation == app.worker.generation
+    assert "element" in app.view.table.content and "peak" in app.view.table.content
+    assert app.progress.value == 100.0
+    assert "simulated in" in app.status.content
+
+
+def test_app_invalid_value_is_notified_and_kept(app):
+    before = app.driveline
+    runs = app.worker.runs_started
+    assert not app.set_parameter("simulation.duration", -1.0)
+    assert app.driveline is before and app.changes["simulation.duration"] == -1.0
+    assert app.client.notifications[-1][0] == "Invalid value"
+    assert "duration" in app.client.notifications[-1][1]
+    assert app.worker.wait_idle(5) and app.worker.runs_started == runs
+    assert app.set_parameter("simulation.duration", 0.05)
+    assert app.worker.wait_idle(60)
+    assert app.view.shown.driveline.simulation.duration == 0.05
+
+
+def test_app_simulation_error_keeps_previous_result(app, monkeypatch):
+    import solver
+
+    previous = app.view.shown.result
+
+    def diverging(driveline):
+        raise solver.SimulationError("the solution stopped being finite at t = 0.01 s")
+
+    monkeypatch.setattr(app.worker, "_make_run", diverging)
+    assert app.set_parameter("simulation.duration", 0.06)
+    assert app.worker.wait_idle(10)
+    assert app.client.notifications[-1] == (
+        "Simulation failed", "SimulationError: the solution stopped being finite at t = 0.01 s")
+    assert app.view.shown.result is previous, "the previous result stays on screen"
+    assert "run failed" in app.status.content
+    monkeypatch.setattr(app.worker, "_make_run", solver.Run)
+    assert app.set_parameter("simulation.duration", 0.07)
+    assert app.worker.wait_idle(60)
+    assert app.view.shown.result is not previous and app.view.shown.complete
+
+
+def test_app_pin_and_compare_without_backlash(app):
+    assert app.load_preset("locomotive")
+    assert app.set_parameter("simulation.duration", 0.02)
+    assert app.worker.wait_idle(120)
+    app.pin_baseline()
+    assert app.view.shown.baseline is app.view.shown.result
+    assert [tr.name for tr in app.view.figures()[0].data] == ["baseline", "current"]
+    app.clear_baseline()
+    assert app.view.shown.baseline is None
+    app.compare_without_backlash()
+    assert app.worker.wait_idle(120)
+    shown = app.view.shown
+    assert shown.baseline_label == "without backlash"
+    assert [g.backlash for g in shown.baseline.driveline.gears] == [0.0, 0.0]
+    assert [g.backlash for g in shown.result.driveline.gears] == [0.30e-3, 0.35e-3]
+    assert "baseline peak" in app.view.table.content
