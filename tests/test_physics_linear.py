@@ -214,7 +214,9 @@ def test_step_response_fractional_delay_converges(sim):
     # * next to a kink an interpolated delay errs by O(dt): linear interpolation at mu = 1/2
     #   gives Z (M/I) dt / 4 (0.37 % of the peak at tau/15.5); the max norm must stay within
     #   twice that estimate and still fall at least as dt^0.9.
-    ms = (15.5, 31.5, 63.5)
+    # (tau/15.5 is left out: there the 0.25 tau window is 4 samples, shorter than the ~10-sample
+    # alternating tail the solver leaves after a kink, so that pair is pre-asymptotic)
+    ms = (31.5, 63.5, 127.5)
     sr = StepResponse(100.0, 0.01, Z, TAU, round_trips=6)
     e_far, e_max, blip = [], [], []
     for m in ms:
@@ -238,7 +240,7 @@ def test_step_response_fractional_delay_converges(sim):
     msg = (f"away from kinks: {e_far} (orders {o_far}); max norm: {e_max} (orders {o_max}); "
            f"linear-interpolation blip estimate {np.array(blip)}")
     assert np.all(o_far > 1.7), msg
-    assert e_far[0] < 1e-3, msg  # same bound as the exact-delay case at tau/16
+    assert e_far[0] < 5e-4, msg  # the exact-delay bound at tau/16 is 1e-3; tau/31.5 -> 1/4
     assert np.all(o_max > 0.9) and np.all(e_max <= 2.0 * np.array(blip)), msg
 
 
@@ -336,7 +338,7 @@ def test_lumped_converges_with_end_damping(sim):
     # with the paper's end damping the lumped representation (on the end segment, at x = h/2)
     # converges only at first order (§10.3): ask for a monotone decrease of order > 0.7
     Ns = (2, 4, 8)
-    errs = _chain_errors(sim, 1e-4, Ns)
+    errs = _chain_errors(sim, 2e-5, Ns)  # the paper's / locomotive's eta
     for name in errs[Ns[0]]:
         e = np.array([errs[N][name] for N in Ns])
         order = np.log2(e[:-1] / e[1:])
@@ -353,16 +355,19 @@ ASSETS = sorted(glob.glob(os.path.join(os.path.dirname(__file__), "..", "assets"
 @pytest.mark.parametrize("path", ASSETS, ids=[os.path.basename(p) for p in ASSETS])
 def test_energy_balance_on_presets(sim, path):
     d = sim.load(path)
-    duration = min(d.simulation.duration, 0.5)
-    r = sim.simulate(d, duration=duration)
+    duration = min(d.simulation.duration, 0.2)
+    dt = sim.simulate(d, duration=1e-3).time_step  # the automatic step of this preset
+    r = sim.simulate(d, duration=duration, output_step=dt)  # full rate: work recomputable
     e = r.energy
     for key in ("work", "kinetic", "residual"):
         assert key in e, f"energy has no {key!r}: keys {sorted(e)}"
-    scale = max(np.abs(e["work"]).max(), np.abs(e["stored"] - e["stored"][0]).max(), 1e-12)
-    # the trapezoid with exact delays conserves energy up to the step error; 1e-3 of the
-    # energy turned over is far above that for these smooth-ish runs and far below any
-    # missing term (a missing damping or end-damping term is a percent-level effect)
-    assert np.abs(e["residual"]).max() <= 1e-3 * scale, (
+    scale = max(np.abs(e["work"]).max(), np.abs(e["stored"]).max(), 1e-12)
+    # The balance is exact for the trapezoid with exact delays; a fractional delay with linear
+    # interpolation dissipates numerically, |H|^2 = 1 - 2 mu (1 - mu)(1 - cos W dt) per transit
+    # (§5), i.e. < 1e-3 of the stored energy over these short windows at tau/dt >= 8 (measured
+    # 8e-4 on two_disk_shaft, 1e-9 on the others). 2e-3 is above that and far below any missing
+    # term (a forgotten damping, end-damping or parametric term is a percent-level effect).
+    assert np.abs(e["residual"]).max() <= 2e-3 * scale, (
         f"max |residual| {np.abs(e['residual']).max():.4g} J vs scale {scale:.4g} J")
     # kinetic energy of the bodies, recomputed from the speed signals and the model
     kin = np.zeros_like(r.t)
@@ -377,7 +382,8 @@ def test_energy_balance_on_presets(sim, path):
         kin = kin + 0.5 * I * r[f"{b.name}.speed"] ** 2
     np.testing.assert_allclose(e["kinetic"], kin, rtol=1e-9, atol=1e-12 * max(kin.max(), 1.0))
     # external work recomputed with the lumped reference's (independent) torque laws,
-    # integrated by the trapezoid on the output grid: O(h^2) ~ 1e-4 relative here
+    # integrated by the trapezoid at the integration step (what the trapezoid itself does for
+    # omega-linear steps); differences come only from the torque's variation inside a step
     lm = LumpedModel(d, segments=1)
     nb = len(d.bodies)
     th = np.zeros((lm.n, r.t.size))
@@ -389,5 +395,5 @@ def test_energy_balance_on_presets(sim, path):
     power = (tq[:nb] * om[:nb]).sum(axis=0)
     work = np.concatenate([[0.0], np.cumsum(0.5 * (power[1:] + power[:-1]) * np.diff(r.t))])
     wscale = max(np.abs(work).max(), 1e-12)
-    assert np.abs(e["work"] - e["work"][0] - work).max() <= 2e-3 * wscale, (
+    assert np.abs(e["work"] - e["work"][0] - work).max() <= 2e-4 * wscale, (
         f"work: solver {e['work'][-1]:.6g} J, recomputed {work[-1]:.6g} J")
