@@ -574,6 +574,17 @@ def _simulate_or_skip():
 @pytest.mark.slow
 @pytest.mark.parametrize("name", ["two_disk_shaft", "locomotive", "car"])
 def test_free_vibration_fft_peaks_are_modes(name):
+    """Free vibration of each preset, linearised exactly as modes() assumes, by the wave kernel.
+
+    Backlash, mesh stiffness variation, dry friction, progressive stiffening, torques and all
+    damping are removed; cranks get their constant mean inertia (in a short free vibration a
+    crank hardly turns, so a kept crank stays at I(theta_0): a 1.75 Hz shift of the 386 Hz
+    mode was seen -- physics, not modes()). Random initial speeds excite every mode. Output
+    at the full integration rate: sampled at the default 10 kHz, shaft modes near 10-60 kHz
+    alias into 0-2 kHz (seen on the car).
+    """
+    import dataclasses
+
     simulate = _simulate_or_skip()
     from solver.spectral import spectrum
 
@@ -581,38 +592,47 @@ def test_free_vibration_fft_peaks_are_modes(name):
     changes = {f"{g.name}.backlash": 0.0 for g in d.gears}
     changes.update({f"{g.name}.stiffness_variation": 0.0 for g in d.gears})
     d = d.with_changes(changes) if changes else d
-    # free vibration: no torques, an initial speed on one body
-    import dataclasses
-
-    # crank bodies get their constant mean inertia: in a short free vibration the crank
-    # hardly turns, so its inertia stays at I(theta_0) instead of the mean (a 1.75 Hz shift
-    # of the 386 Hz mode was seen with the crank kept) -- that is physics, not modes()
-    first = d.bodies[0]
-    bodies = tuple(
-        dataclasses.replace(b, initial_speed=(1.0 if b is first else 0.0),
-                            inertia=crank_mean_inertia(b), crank=None)
-        for b in d.bodies
+    rng = np.random.default_rng(1)
+    R = dataclasses.replace
+    d = R(
+        d,
+        bodies=tuple(R(b, initial_speed=float(rng.normal()), initial_angle=0.0, damping=0.0,
+                       inertia=crank_mean_inertia(b), crank=None) for b in d.bodies),
+        shafts=tuple(R(s, loss_factor=0.0) for s in d.shafts),
+        springs=tuple(R(s, damping=0.0) for s in d.springs),
+        couplings=tuple(R(c, characteristic="linear", damping=0.0) for c in d.couplings),
+        gears=tuple(R(g, mesh_damping=0.0) for g in d.gears),
+        joints=tuple(R(j, damping=0.0) for j in d.joints),
+        torques=(),
     )
-    couplings = tuple(dataclasses.replace(c, characteristic="linear") for c in d.couplings)
-    d = dataclasses.replace(d, bodies=bodies, couplings=couplings, torques=())
-    m = modes(d, max_frequency=2000.0)
+    fmax = 2000.0
+    m = modes(d, max_frequency=fmax)
     duration = 1.0 if name != "two_disk_shaft" else 0.2
-    r = simulate(d, duration=duration)
-    dt = r.output_step
-    sig = None
-    for b in d.bodies:
-        s = r[f"{b.name}.speed"]
-        sig = s if sig is None else sig + s * (1 + 0.37 * len(b.name))  # mix all bodies
-    f, a = spectrum(sig, dt)
+    h = simulate(d, duration=1e-3).time_step  # the automatic step
+    r = simulate(d, duration=duration, time_step=h, output_step=h)
+    amp = None
+    for e in d.edges():  # torques carry no rigid-body drift
+        f, a = spectrum(r[f"{e.name}.torque"], r.output_step)
+        a = a / a.max()
+        amp = a if amp is None else np.maximum(amp, a)
     df = f[1] - f[0]
-    # local maxima above 1e-3 of the largest peak; the first 3 bins hold the window leakage
-    # of the rigid-body drift, not a mode
-    peaks = [f[i] for i in range(3, len(a) - 1)
-             if a[i] > a[i - 1] and a[i] >= a[i + 1] and a[i] > 1e-3 * a.max() and f[i] < 2000]
+
+    def tol(freq):
+        # FFT resolution (Hann main lobe: peak within 1.5 bins) plus the trapezoid's
+        # frequency warping of the kernel, at most (Omega dt)^2 / 12 relative (wave-method §4)
+        return 1.5 * df + freq * (2 * np.pi * freq * h) ** 2 / 12
+
+    peaks = [f[i] for i in range(3, len(amp) - 1)  # first bins: leakage of DC, not a mode
+             if amp[i] > amp[i - 1] and amp[i] >= amp[i + 1] and amp[i] > 1e-2 and f[i] < fmax]
     assert peaks
     for p in peaks:
-        # each clear FFT peak lies within the FFT resolution (+ leakage of one bin) of a mode
-        assert np.min(np.abs(m.frequencies - p)) <= 1.5 * df, (p, m.frequencies)
+        assert np.min(np.abs(m.frequencies - p)) <= tol(p), (p, m.frequencies)
+    # and conversely every mode in range shows up as a local maximum (above 1e-4)
+    weak = [f[i] for i in range(3, len(amp) - 1)
+            if amp[i] > amp[i - 1] and amp[i] >= amp[i + 1] and amp[i] > 1e-4]
+    for fm in m.frequencies:
+        if 3 * df < fm < fmax:
+            assert np.min(np.abs(np.array(weak) - fm)) <= tol(fm), (fm, weak)
 
 
 # --------------------------------------------------------------------------------------
