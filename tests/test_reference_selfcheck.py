@@ -384,23 +384,25 @@ def test_lumped_backlash_gap_transmits_nothing():
     np.testing.assert_allclose(out["a.speed"], 5.0, rtol=1e-12)
 
 
-def test_lumped_end_damping_dissipates_and_momentum_is_conserved():
-    # free-free shaft with end damping: vibration decays, total angular momentum stays
+def test_lumped_end_damping_decays_and_converges():
+    # free-free shaft with the paper's end damping: the vibration decays, and the torque
+    # history converges with N at first order (the damper sits at x = h/2, §10.3)
     d = Driveline(
         name="eta",
         bodies=(Body(name="d1", inertia=0.01, initial_speed=1.0), Body(name="d2", inertia=0.02)),
         shafts=(Shaft(name="s", from_="d1", to="d2", loss_factor=2e-5, **STEEL),),
     )
-    t = np.linspace(0, 0.05, 2001)
-    lm = LumpedModel(d, segments=8)
-    out = lm.simulate(t, rtol=1e-10)
-    T = out["s.torque"]
+    t = np.linspace(0, 0.02, 2001)
+    outs = {N: LumpedModel(d, segments=N).simulate(t, rtol=1e-10) for N in (4, 8, 16, 32)}
+    T = outs[32]["s.torque"]
+    # mode 1 (416 Hz) decays at zeta ~ eta Omega / 2 x (strain fraction) ~ 1e-2: after 8
+    # periods of ... 0.02 s the amplitude is below half
     assert np.abs(T[-200:]).max() < 0.5 * np.abs(T[:200]).max()
-    # momentum: sum I w over all nodes (the lumped end damping is internal: equal and opposite)
-    n = lm.n
-    y = lm.solution.y
-    L = (lm.inertia[:, None] * y[n:]).sum(axis=0)
-    # (the interior nodes start with speeds interpolated between the end bodies, so L(0) is
-    # not 0.01; it must stay constant)
-    np.testing.assert_allclose(L, L[0], rtol=1e-7)
-    assert np.ptp(y[n]) > 0.1  # disk 1 speed does move (else the check is empty)
+    # the end damping really acts: eta changes the answer by far more than the N error
+    undamped = LumpedModel(d.__class__(name="e0", bodies=d.bodies, shafts=(
+        Shaft(name="s", from_="d1", to="d2", **STEEL),)), segments=32).simulate(t, rtol=1e-10)
+    diff = [np.sqrt(np.mean((outs[N]["s.torque"] - outs[2 * N]["s.torque"]) ** 2)) for N in (4, 8, 16)]
+    effect = np.sqrt(np.mean((T - undamped["s.torque"]) ** 2))
+    assert effect > 10 * diff[-1]
+    order = np.log2(np.array(diff[:-1]) / np.array(diff[1:]))
+    assert np.all(order > 0.8), (diff, order)

@@ -6,8 +6,11 @@ element law is re-written from the docstrings in ``solver/model.py``:
 * each shaft is cut into N equal segments (N + 1 nodes, the end nodes being the end bodies);
   lumped mass: each segment's inertia I_s / N is shared half-and-half by its two nodes, each
   segment is a spring of stiffness N k;
-* the paper's shaft end damping (``loss_factor`` eta) is a damper ``eta * k_e`` with
-  ``k_e = N k`` on the end segment only (wave-method.md section 6), one at each end;
+* the paper's shaft end damping (``loss_factor`` eta) is a torque
+  ``-eta k_e (omega_body - omega_neighbour)``, ``k_e = N k``, on each end body only (no
+  reaction on the neighbour node; wave-method.md section 6): it converges to the continuum
+  boundary condition T_body = T + eta T' at first order in 1/N and, like the paper's model,
+  does not conserve angular momentum exactly;
 * bodies: constant inertia plus, for crank bodies, ``m (dx/dphi)^2`` of the exact
   slider-crank, with the ``1/2 I'(theta) omega^2`` term; viscous damping to ground; fixed
   bodies do not move;
@@ -157,6 +160,7 @@ class LumpedModel:
         # ---- shafts: N segments, N - 1 interior nodes
         self.shafts: list[_ShaftRecord] = []
         self.segments_list: list[_LinearElement] = []  # all shaft segments
+        self.end_dampers: list[tuple[int, int, float]] = []  # (body, neighbour, c)
         for s in d.shafts:
             n_seg = segments.get(s.name, 8) if isinstance(segments, dict) else int(segments)
             if n_seg < 1:
@@ -177,12 +181,16 @@ class LumpedModel:
             for q in range(n_seg):
                 inertia[nodes[q]] += 0.5 * m_seg
                 inertia[nodes[q + 1]] += 0.5 * m_seg
-                # end damping eta * k_e on the end segment(s) only, k_e = N k
-                c = 0.0
+                # end damping: a torque -eta k_e (omega_body - omega_neighbour), k_e = N k,
+                # on the END BODY ONLY (no reaction on the neighbour node): the lumped form
+                # of T_body = T + eta dT/dt (wave-method.md section 6). A damper across the
+                # end segment (acting on both nodes) would vanish as N grows: in series with
+                # the rest of the shaft, its stiffness N k becomes rigid.
                 if q == 0:
-                    c += s.loss_factor * k_seg
+                    self.end_dampers.append((nodes[0], nodes[1], s.loss_factor * k_seg))
                 if q == n_seg - 1:
-                    c += s.loss_factor * k_seg
+                    self.end_dampers.append((nodes[-1], nodes[-2], s.loss_factor * k_seg))
+                c = 0.0
                 rec_index = len(self.segments_list)
                 self.segments_list.append(
                     _LinearElement(f"{s.name}[{q}]", nodes[q], nodes[q + 1], k_seg, c)
@@ -229,6 +237,11 @@ class LumpedModel:
         cols += list(range(n))
         kv += [0.0] * n
         cv += damping
+        for body, neighbour, c in self.end_dampers:  # one-sided: row of the body only
+            rows += [body, body]
+            cols += [body, neighbour]
+            kv += [0.0, 0.0]
+            cv += [c, -c]
         K = sp.csr_matrix((kv, (rows, cols)), shape=(n, n))
         C = sp.csr_matrix((cv, (rows, cols)), shape=(n, n))
         if n <= 120:  # small systems: dense products are faster than sparse ones
