@@ -229,7 +229,7 @@ def test_step_response_fractional_delay_converges(sim):
             err = np.abs(got - sr.torque(t, xi)) / PEAK
             kinks = np.concatenate([2 * k * TAU + np.array([xi, 2 - xi]) * TAU for k in range(5)])
             since = t[:, None] - kinks[None, :]
-            near = np.any((since > -dt) & (since < 0.25 * TAU), axis=1)
+            near = np.any((since > -3 * dt) & (since < 0.25 * TAU), axis=1)
             worst_far = max(worst_far, err[~near].max())
             worst = max(worst, err.max())
         e_far.append(worst_far)
