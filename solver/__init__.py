@@ -25,14 +25,14 @@ _LAZY = {
     "load": "fileformat",
     "loads": "fileformat",
     "dumps": "fileformat",
-    "simulate": "simulate",
-    "Run": "simulate",
+    "simulate": "runner",
+    "Run": "runner",
     "Result": "result",
     "spectrum": "spectral",
     "spectrogram": "spectral",
     "modes": "modal",
     "Modes": "modal",
-    "campbell": "campbell",
+    "campbell": "campbell_diagram",
 }
 
 

@@ -198,8 +198,8 @@ class Assembly:
     sh_delay: np.ndarray  # tau / dt, >= 1
     sh_buf_off: np.ndarray
     sh_buf_len: np.ndarray
-    sh_ap_m: np.ndarray  # integer part of the all-pass delay (-1: linear interpolation)
-    sh_ap_g: np.ndarray  # all-pass coefficient (1 - D) / (1 + D)
+    sh_base: np.ndarray  # delay read at n - base + mu by Lagrange (-1: linear interpolation)
+    sh_lagrange: np.ndarray  # (ns, 4) Lagrange weights of samples i0-1 .. i0+2
     sh_u0: np.ndarray  # departing waves at t = 0
     sh_v0: np.ndarray
     sh_slope: np.ndarray  # initial history: u(s) = u0 - slope s, v(s) = v0 + slope s, s <= 0
@@ -230,6 +230,33 @@ class Assembly:
     cl_linear: np.ndarray  # int8: one Newton step is exact
     local_idx: np.ndarray  # body -> index among the free bodies of its cluster, -1 if fixed
     max_cluster: int
+
+    def packed(self) -> tuple:
+        """The model arrays in the packed layout of :mod:`solver.kernel` (column constants
+        there): bf, bi, sf, si, ef, ei, tf, ti, tab, harm, btq, cl, cb_idx, ce_idx."""
+        nb, ns = len(self.inertia), len(self.sh_z)
+        bf = np.column_stack([self.inertia, self.damping, self.zsum, self.etaz,
+                              self.crank[:, 0], self.crank[:, 1], self.crank[:, 2],
+                              self.crank[:, 3]]).reshape(nb, 8)
+        bi = np.column_stack([self.fixed.astype(np.int64), self.local_idx,
+                              self.body_tq_ptr[:-1], self.body_tq_ptr[1:]]).reshape(nb, 4)
+        sf = np.column_stack([self.sh_z, self.sh_eta, self.sh_delay,
+                              self.sh_lagrange]).reshape(ns, 7)
+        si = np.column_stack([self.sh_left, self.sh_right, self.sh_buf_off, self.sh_buf_len,
+                              self.sh_base]).reshape(ns, 5).astype(np.int64)
+        ne, nt = len(self.el_code), len(self.tq_code)
+        ei = np.column_stack([self.el_code, self.el_a, self.el_b]).reshape(ne, 3).astype(np.int64)
+        ti = np.column_stack([self.tq_code, self.tq_body, self.tq_tab_off, self.tq_tab_n,
+                              self.tq_harm_off, self.tq_harm_n]).reshape(nt, 6).astype(np.int64)
+        tab = np.column_stack([self.tab_t, self.tab_v]).reshape(-1, 2)
+        harm = np.column_stack([self.harm_q, self.harm_a]).reshape(-1, 2)
+        ncl = len(self.cl_linear)
+        cl = np.column_stack([self.cl_body_ptr[:-1], self.cl_body_ptr[1:], self.cl_el_ptr[:-1],
+                              self.cl_el_ptr[1:], self.cl_linear]).reshape(ncl, 5).astype(np.int64)
+        c = np.ascontiguousarray
+        return (c(bf), c(bi), c(sf), c(si), c(self.el_par), c(ei), c(self.tq_par), c(ti),
+                c(tab), c(harm), c(self.body_tq_idx), c(cl), c(self.cl_body_idx),
+                c(self.cl_el_idx))
 
     @property
     def names(self):
@@ -294,11 +321,16 @@ def assemble(d: Driveline, steps: Steps) -> Assembly:
             f"{d.shafts[j].transit_time:.6g} s", element="simulation", field="time_step")
     buf_len = (np.floor(delay).astype(np.int64) + 3) if ns else np.zeros(0, np.int64)
     buf_off = np.concatenate([[0], np.cumsum(buf_len)[:-1]]).astype(np.int64) if ns else buf_len
-    # delay = m + D with D in [0.5, 1.5): z^-m (g + z^-1) / (1 + g z^-1), g = (1 - D)/(1 + D)
-    ap_m = np.floor(delay - 0.5).astype(np.int64) if ns else np.zeros(0, np.int64)
-    ap_m = np.where(ap_m >= 1, ap_m, -1)
-    ap_d = delay - ap_m
-    sh_ap_g = np.where(ap_m >= 1, (1.0 - ap_d) / (1.0 + ap_d), 0.0)
+    # delay = D_int + frac: read at i0 + mu with i0 = n - base (see kernel, step 1)
+    d_int = np.floor(delay)
+    frac = delay - d_int
+    base = np.where(frac > 0, d_int, d_int - 1).astype(np.int64)
+    mu = np.where(frac > 0, 1.0 - frac, 0.0)
+    cubic = np.where(frac > 0, base >= 2, base >= 0)
+    sh_base = np.where(cubic, base, -1).astype(np.int64)
+    sh_lagrange = np.column_stack([-mu * (mu - 1) * (mu - 2) / 6, (mu + 1) * (mu - 1) * (mu - 2) / 2,
+                                   -(mu + 1) * mu * (mu - 2) / 2, (mu + 1) * mu * (mu - 1) / 6])
+    sh_lagrange = sh_lagrange.reshape(ns, 4)
     zsum = np.zeros(nb)
     etaz = np.zeros(nb)
     sh_u0 = np.zeros(ns)
@@ -438,7 +470,7 @@ def assemble(d: Driveline, steps: Steps) -> Assembly:
         inertia=inertia, damping=damping, fixed=fixed, crank=crank,
         theta0=theta0, omega0=omega0, zsum=zsum, etaz=etaz,
         sh_left=sh_left, sh_right=sh_right, sh_z=sh_z, sh_eta=sh_eta, sh_delay=delay,
-        sh_buf_off=buf_off, sh_buf_len=buf_len, sh_ap_m=ap_m, sh_ap_g=sh_ap_g, sh_u0=sh_u0, sh_v0=sh_v0, sh_slope=sh_slope,
+        sh_buf_off=buf_off, sh_buf_len=buf_len, sh_base=sh_base, sh_lagrange=sh_lagrange, sh_u0=sh_u0, sh_v0=sh_v0, sh_slope=sh_slope,
         el_code=el_code, el_a=el_a, el_b=el_b, el_par=el_par,
         tq_code=tq_code, tq_body=tq_body, tq_par=tq_par,
         tq_tab_off=tq_tab_off, tq_tab_n=tq_tab_n,

@@ -186,7 +186,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
             "simulation.output_step": args.output_step,
         },
     )
-    from .simulate import simulate
+    from .runner import simulate
 
     bar = _ProgressBar(sys.stderr, d.name) if _isatty(sys.stderr) else None
     t0 = time.perf_counter()

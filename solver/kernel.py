@@ -2,18 +2,25 @@
 
 One step t_n -> t_{n+1} (wave-method.md §2-§5):
 
-1. every shaft end reads the wave arriving at t_{n+1} from the other end's history
-   (delay tau = l/a, linear interpolation between steps); it acts on its body as a radiation
-   damper Z plus a known forcing 2 Z w_in, and its end damping eta as the increment
-   eta Z [(w+ - w) - 2 (w_in+ - w_in)];
-2. every cluster (bodies tied by massless elements) is advanced with the trapezoidal rule,
+1. every shaft end takes the wave arriving at t_{n+1} from the other end's delay line
+   (delay tau = l/a, read between steps by centred 4-point Lagrange interpolation, which is
+   passive, |H| <= 1, and adds a numerical damping of order (Omega dt)^4); it acts on its body as a radiation damper Z plus a
+   known forcing 2 Z w_in, and the end damping eta adds the increment
+   eta Z [(omega+ - omega) - 2 (w_in+ - w_in)];
+2. every cluster (bodies tied by massless elements) is advanced by the trapezoidal rule,
    Newton on the cluster's new speeds with an analytic Jacobian; clusters are independent
    within a step because the waves decouple them;
 3. every shaft end emits its departing wave u_out = omega - w_in into its delay line.
 
-Body residual (free body i, trapezoid, h = dt):
+Residual of a free body i (h = dt):
     (I(theta_bar) + sum eta Z)(w+ - w) - 2 sum eta Z (w_in+ - w_in) - h/2 (R_n + R_{n+1}) = 0
-    R = M(t, theta, w) - d w - 1/2 I'(theta) w^2 - sum Z (w - 2 w_in) + sum of element torques
+    R = M(t, theta, w) - d w - 1/2 I'(theta) w^2 - sum Z (w - 2 w_in) + sum element torques
+
+Speed notes. Arrays are packed (column constants below) so that every call has fewer than 30
+arguments: CPython compiles longer calls as ``f(*args)``, which numba cannot inline. The time
+loop is compiled without numba's reference counting (``_nrt=False``; it allocates nothing:
+scratch arrays come from the caller) and with ``error_model="numpy"`` (no zero-division
+checks); the two together made a step about 10 x cheaper.
 """
 
 from __future__ import annotations
@@ -28,13 +35,37 @@ OK, NEWTON_FAILED, NOT_FINITE = 0, 1, 2
 NEWTON_TOL = 1e-12
 NEWTON_MAXITER = 60
 
+# bf: body floats
+B_INERTIA, B_DAMPING, B_ZSUM, B_ETAZ, B_CRANK_MR2, B_CRANK_LAM, B_CRANK_PHASE, B_HAS_CRANK = range(8)
+# bi: body ints
+B_FIXED, B_LOCAL, B_TQ_START, B_TQ_END = range(4)
+# bs: body state
+S_THETA, S_OMEGA, S_ACC, S_RLAST, S_MLAST = range(5)
+# scr: body scratch
+W_NEW, W_ZW2, W_ETAF, W_RNEW, W_MNEW, W_OLD = range(6)
+# sf: shaft floats; si: shaft ints; ss: shaft state
+SH_Z, SH_ETA, SH_DELAY, SH_C0, SH_C1, SH_C2, SH_C3 = range(7)
+SH_LEFT, SH_RIGHT, SH_OFF, SH_LEN, SH_BASE = range(5)
+SS_WIN_L, SS_WIN_R, SS_U_INT, SS_V_INT, SS_VIN_NEW, SS_UIN_NEW = range(6)
+# ei: element ints; escr: element scratch
+E_CODE, E_A, E_B = range(3)
+X_F, X_FE, X_CT, X_V, X_DV, X_PD, X_DV_PREV, X_PD_PREV, X_CT_PREV = range(9)
+# ti: torque ints
+T_CODE, T_BODY, T_TAB_OFF, T_TAB_N, T_HARM_OFF, T_HARM_N = range(6)
+# cl: cluster ints
+C_B0, C_B1, C_E0, C_E1, C_LINEAR = range(5)
+# stats columns
+ST_SUM, ST_SQ, ST_MAX, ST_MIN, ST_LO, ST_HI = range(6)
+# gear counters (gc): impacts, gap steps
+G_IMPACTS, G_GAP = range(2)
 # energy accumulator slots (acc_e) and output energy columns
 E_WORK, E_DAMP_BODY, E_DAMP_ELEM, E_PARAM, E_ETA = 0, 1, 2, 3, 4
 ENERGY_COLUMNS = ("work", "kinetic", "shaft", "elastic", "dissipated_bodies",
                   "dissipated_elements", "parametric", "end_damping")
+EL_GEAR_CODE = 3
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def _read(buf, off, blen, pos):
     """Delay-line value at fractional step index pos (linear interpolation)."""
     i0 = math.floor(pos)
@@ -45,36 +76,36 @@ def _read(buf, off, blen, pos):
     return (1.0 - mu) * x0 + mu * buf[off + ((i0 + 1) % blen)]
 
 
-@njit(cache=True, inline="always")
-def _table(tab_t, tab_v, off, n, t, default):
-    """Piecewise-linear table, constant outside; `default` when empty."""
+@njit(cache=True, inline="always", error_model="numpy")
+def _table(tab, off, n, t, default):
+    """Piecewise-linear table tab[off:off+n] = (t, value), constant outside."""
     if n == 0:
         return default
-    if t <= tab_t[off]:
-        return tab_v[off]
+    if t <= tab[off, 0]:
+        return tab[off, 1]
     last = off + n - 1
-    if t >= tab_t[last]:
-        return tab_v[last]
+    if t >= tab[last, 0]:
+        return tab[last, 1]
     lo = off
     hi = last
     while hi - lo > 1:
         mid = (lo + hi) // 2
-        if tab_t[mid] <= t:
+        if tab[mid, 0] <= t:
             lo = mid
         else:
             hi = mid
-    w = (t - tab_t[lo]) / (tab_t[hi] - tab_t[lo])
-    return tab_v[lo] + w * (tab_v[hi] - tab_v[lo])
+    w = (t - tab[lo, 0]) / (tab[hi, 0] - tab[lo, 0])
+    return tab[lo, 1] + w * (tab[hi, 1] - tab[lo, 1])
 
 
-@njit(cache=True, inline="always")
-def crank_terms(crank, i, th):
-    """(I_rec, I_rec') of body i's slider-crank at angle th (0, 0 without crank)."""
-    if crank[i, 3] == 0.0:
+@njit(cache=True)
+def crank_terms(bf, i, th):
+    """(I_rec, I_rec') [kg m^2, kg m^2/rad] of body i's slider-crank at angle th."""
+    if bf[i, B_HAS_CRANK] == 0.0:
         return 0.0, 0.0
-    mr2 = crank[i, 0]
-    lam = crank[i, 1]
-    phi = th + crank[i, 2]
+    mr2 = bf[i, B_CRANK_MR2]
+    lam = bf[i, B_CRANK_LAM]
+    phi = th + bf[i, B_CRANK_PHASE]
     s = math.sin(phi)
     c = math.cos(phi)
     q = math.sqrt(1.0 - lam * lam * s * s)
@@ -84,104 +115,102 @@ def crank_terms(crank, i, th):
 
 
 @njit(cache=True)
-def body_torque(i, t, th, w, h, tq_code, tq_par, tq_tab_off, tq_tab_n, tab_t, tab_v,
-                tq_harm_off, tq_harm_n, harm_q, harm_a, body_tq_ptr, body_tq_idx):
-    """External torque on body i and its derivative with respect to the new speed."""
+def body_torque(i, t, th, w, h, bi, tf, ti, tab, harm, btq):
+    """External torque on body i [N m] and its derivative with respect to the new speed."""
     m = 0.0
     dm = 0.0
-    for p in range(body_tq_ptr[i], body_tq_ptr[i + 1]):
-        k = body_tq_idx[p]
-        code = tq_code[k]
+    for p in range(bi[i, B_TQ_START], bi[i, B_TQ_END]):
+        k = btq[p]
+        code = ti[k, T_CODE]
         if code == 0:  # constant
-            m += tq_par[k, 0]
+            m += tf[k, 0]
         elif code == 1:  # table
-            m += _table(tab_t, tab_v, tq_tab_off[k], tq_tab_n[k], t, 0.0)
+            m += _table(tab, ti[k, T_TAB_OFF], ti[k, T_TAB_N], t, 0.0)
         elif code == 2:  # drag
-            c0 = tq_par[k, 0]
-            c2 = tq_par[k, 1]
-            vs = tq_par[k, 2]
+            c0 = tf[k, 0]
+            c2 = tf[k, 1]
+            vs = tf[k, 2]
             th_ = math.tanh(w / vs)
             m -= c0 * th_ + c2 * w * abs(w)
             dm -= c0 * (1.0 - th_ * th_) / vs + 2.0 * c2 * abs(w)
         elif code == 3:  # motor
-            f = _table(tab_t, tab_v, tq_tab_off[k], tq_tab_n[k], t, 1.0)
-            tq = tq_par[k, 0]
-            wb = tq_par[k, 1]
-            rip = 1.0 + tq_par[k, 2] * math.sin(2.0 * math.pi * tq_par[k, 3] * t)
+            f = _table(tab, ti[k, T_TAB_OFF], ti[k, T_TAB_N], t, 1.0)
+            tq = tf[k, 0]
+            wb = tf[k, 1]
+            rip = 1.0 + tf[k, 2] * math.sin(2.0 * math.pi * tf[k, 3] * t)
             aw = abs(w)
             if aw <= wb:
                 m += f * tq * rip
             else:
                 m += f * tq * wb / aw * rip
                 dm -= f * tq * wb / (aw * w) * rip
-        else:  # engine
-            f = _table(tab_t, tab_v, tq_tab_off[k], tq_tab_n[k], t, 1.0)
-            mean = tq_par[k, 0]
-            phase = tq_par[k, 1]
+        else:  # engine: gas torque as a harmonic series in crank angle
+            f = _table(tab, ti[k, T_TAB_OFF], ti[k, T_TAB_N], t, 1.0)
+            mean = tf[k, 0]
+            phase = tf[k, 1]
             s = 1.0
             ds = 0.0
-            for q in range(tq_harm_off[k], tq_harm_off[k] + tq_harm_n[k]):
-                arg = harm_q[q] * (th - phase)
-                s += harm_a[q] * math.sin(arg)
-                ds += harm_a[q] * harm_q[q] * math.cos(arg)
+            h0 = ti[k, T_HARM_OFF]
+            for q in range(h0, h0 + ti[k, T_HARM_N]):
+                arg = harm[q, 0] * (th - phase)
+                s += harm[q, 1] * math.sin(arg)
+                ds += harm[q, 1] * harm[q, 0] * math.cos(arg)
             m += f * mean * s
             dm += f * mean * ds * 0.5 * h  # d theta+ / d omega+ = h/2
     return m, dm
 
 
-@njit(cache=True)
-def element_force(code, par, ta, tb, wa, wb):
-    """Force law of a massless element.
+@njit(cache=True, inline="always", error_model="numpy")
+def element_force(code, ef, k, ta, tb, wa, wb):
+    """Force law of massless element k.
 
     Returns (F, F_elastic, dF/ddelta, dF/ddelta_dot, g_a, g_b, V, dV/dtheta_a, contact):
-    the kinematics delta = g(theta_a) - g_b theta_b with g_a = dg/dtheta_a; the torque on a
-    is -g_a F and on b +g_b F. V is the elastic energy, dV/dtheta_a its explicit change with
+    kinematics delta = g(theta_a) - g_b theta_b with g_a = dg/dtheta_a; the torque on a is
+    -g_a F and on b +g_b F. V is the elastic energy, dV/dtheta_a its explicit change with
     theta_a (mesh stiffness variation), contact the flank in contact (gears).
     """
     if code == 0:  # linear spring-damper
-        k = par[0]
-        c = par[1]
+        kk = ef[k, 0]
+        c = ef[k, 1]
         d = ta - tb
         v = wa - wb
-        return k * d + c * v, k * d, k, c, 1.0, 1.0, 0.5 * k * d * d, 0.0, 1
+        return kk * d + c * v, kk * d, kk, c, 1.0, 1.0, 0.5 * kk * d * d, 0.0, 1
     if code == 1:  # progressive coupling
-        k = par[0]
-        c = par[1]
-        dr = par[2]
+        kk = ef[k, 0]
+        c = ef[k, 1]
+        dr = ef[k, 2]
         d = ta - tb
         v = wa - wb
         x = d / dr
-        fe = k * d * (1.0 + x * x)
-        ve = k * (0.5 * d * d + 0.25 * d * d * x * x)
-        return fe + c * v, fe, k * (1.0 + 3.0 * x * x), c, 1.0, 1.0, ve, 0.0, 1
+        fe = kk * d * (1.0 + x * x)
+        ve = kk * (0.5 * d * d + 0.25 * d * d * x * x)
+        return fe + c * v, fe, kk * (1.0 + 3.0 * x * x), c, 1.0, 1.0, ve, 0.0, 1
     if code == 2:  # elastic coupling with dry friction (tanh-regularised)
-        k = par[0]
-        c = par[1]
-        tf = par[2]
-        vs = par[3]
+        kk = ef[k, 0]
+        c = ef[k, 1]
+        tfr = ef[k, 2]
+        vs = ef[k, 3]
         d = ta - tb
         v = wa - wb
         th_ = math.tanh(v / vs)
-        fe = k * d
-        return (fe + c * v + tf * th_, fe, k, c + tf * (1.0 - th_ * th_) / vs, 1.0, 1.0,
-                0.5 * k * d * d, 0.0, 1)
+        fe = kk * d
+        return (fe + c * v + tfr * th_, fe, kk, c + tfr * (1.0 - th_ * th_) / vs, 1.0, 1.0,
+                0.5 * kk * d * d, 0.0, 1)
     if code == 3:  # gear mesh with backlash
-        k0 = par[0]
-        eps = par[1]
-        z = par[2]
-        ph = par[3]
-        half = 0.5 * par[4]
-        c = par[5]
-        ra = par[6]
-        rb = par[7]
-        arg = z * ta + ph
-        k = k0 * (1.0 + eps * math.cos(arg))
-        dk = -k0 * eps * z * math.sin(arg)
+        k0 = ef[k, 0]
+        eps = ef[k, 1]
+        arg = ef[k, 2] * ta + ef[k, 3]
+        half = 0.5 * ef[k, 4]
+        c = ef[k, 5]
+        ra = ef[k, 6]
+        rb = ef[k, 7]
+        kk = k0 * (1.0 + eps * math.cos(arg))
+        dk = -k0 * eps * ef[k, 2] * math.sin(arg)
         d = ra * ta - rb * tb
         v = ra * wa - rb * wb
-        if half == 0.0:  # double-flank contact: linear
+        if half == 0.0:  # both flanks in contact: linear
             ct = 1 if d > 0.0 else (-1 if d < 0.0 else 0)
-            return k * d + c * v, k * d, k, c, ra, rb, 0.5 * k * d * d, 0.5 * dk * d * d, ct
+            return kk * d + c * v, kk * d, kk, c, ra, rb, 0.5 * kk * d * d, 0.5 * dk * d * d, ct
         if d > half:
             p = d - half
             ct = 1
@@ -190,29 +219,30 @@ def element_force(code, par, ta, tb, wa, wb):
             ct = -1
         else:
             return 0.0, 0.0, 0.0, 0.0, ra, rb, 0.0, 0.0, 0
-        fe = k * p
+        fe = kk * p
         fd = c * v
         lim = abs(fe)
-        if fd > lim:  # damping limited: never tensile, continuous at impact
-            return fe + lim, fe, 2.0 * k if fe > 0 else 0.0, 0.0, ra, rb, 0.5 * k * p * p, 0.5 * dk * p * p, ct
+        ve = 0.5 * kk * p * p
+        dve = 0.5 * dk * p * p
+        if fd > lim:  # damping limited to |F_elastic|: never tensile, continuous at impact
+            return fe + lim, fe, 2.0 * kk if fe > 0 else 0.0, 0.0, ra, rb, ve, dve, ct
         if fd < -lim:
-            return fe - lim, fe, 0.0 if fe > 0 else 2.0 * k, 0.0, ra, rb, 0.5 * k * p * p, 0.5 * dk * p * p, ct
-        return fe + fd, fe, k, c, ra, rb, 0.5 * k * p * p, 0.5 * dk * p * p, ct
+            return fe - lim, fe, 0.0 if fe > 0 else 2.0 * kk, 0.0, ra, rb, ve, dve, ct
+        return fe + fd, fe, kk, c, ra, rb, ve, dve, ct
     # Cardan joint followed by a torsional flexibility
-    a = par[0]
-    k = par[1]
-    c = par[2]
-    ca = math.cos(a)
+    ca = math.cos(ef[k, 0])
+    kk = ef[k, 1]
+    c = ef[k, 2]
     s = math.sin(ta)
     co = math.cos(ta)
     psi = math.atan2(s * co * (1.0 - ca), ca * co * co + s * s)
     ga = ca / (1.0 - (1.0 - ca * ca) * co * co)
     d = ta + psi - tb
     v = ga * wa - wb
-    return k * d + c * v, k * d, k, c, ga, 1.0, 0.5 * k * d * d, 0.0, 1
+    return kk * d + c * v, kk * d, kk, c, ga, 1.0, 0.5 * kk * d * d, 0.0, 1
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always", error_model="numpy")
 def _solve_inplace(jac, rhs, m):
     """Solve jac x = rhs (m x m, partial pivoting); rhs is overwritten with x."""
     if m == 1:
@@ -257,61 +287,60 @@ def _solve_inplace(jac, rhs, m):
         rhs[r] = s / jac[r, r]
 
 
-@njit(cache=True)
-def _eval_cluster(c, t1, h, wnew, theta, omega, rlast, zw2, etaf, resid, jac, rnew, mnew,
-                  el_f, el_fe, el_ct, el_v, el_dv, el_pd,
-                  inertia, damping, fixed, crank, zsum, etaz,
-                  el_code, el_a, el_b, el_par,
-                  tq_code, tq_par, tq_tab_off, tq_tab_n, tab_t, tab_v,
-                  tq_harm_off, tq_harm_n, harm_q, harm_a, body_tq_ptr, body_tq_idx,
-                  cl_body_ptr, cl_body_idx, cl_el_ptr, cl_el_idx, local_idx):
-    """Residual and Jacobian of cluster c at the trial speeds wnew (full-length array)."""
-    b0 = cl_body_ptr[c]
-    m = cl_body_ptr[c + 1] - b0
+@njit(cache=True, inline="always", error_model="numpy")
+def _eval_cluster(c, t1, h, bs, scr, resid, jac, escr, bf, bi, ef, ei, tf, ti, tab, harm,
+                  btq, cl, cb_idx, ce_idx):
+    """Residual and Jacobian of cluster c at the trial speeds scr[:, W_NEW].
+
+    Also leaves R(t1) and M(t1) of its bodies in scr and the element forces in escr.
+    """
+    b0 = cl[c, C_B0]
+    m = cl[c, C_B1] - b0
     for p in range(m):
-        i = cl_body_idx[b0 + p]
+        i = cb_idx[b0 + p]
         for q in range(m):
             jac[p, q] = 0.0
-        th1 = theta[i] + 0.5 * h * (omega[i] + wnew[i])
-        thb = 0.5 * (theta[i] + th1)
-        irec_b, _ = crank_terms(crank, i, thb)
-        irec1, direc1 = crank_terms(crank, i, th1)
-        mt, dmt = body_torque(i, t1, th1, wnew[i], h, tq_code, tq_par, tq_tab_off, tq_tab_n,
-                              tab_t, tab_v, tq_harm_off, tq_harm_n, harm_q, harm_a,
-                              body_tq_ptr, body_tq_idx)
-        w1 = wnew[i]
-        r1 = mt - damping[i] * w1 - 0.5 * direc1 * w1 * w1 - zsum[i] * w1 + zw2[i]
-        dr1 = dmt - damping[i] - direc1 * w1 - zsum[i]
-        rnew[i] = r1
-        mnew[i] = mt
-        a = inertia[i] + irec_b + etaz[i]
-        resid[p] = a * (w1 - omega[i]) - etaf[i] - 0.5 * h * (rlast[i] + r1)
+        w0 = bs[i, S_OMEGA]
+        w1 = scr[i, W_NEW]
+        th0 = bs[i, S_THETA]
+        th1 = th0 + 0.5 * h * (w0 + w1)
+        irec_b, _ = crank_terms(bf, i, 0.5 * (th0 + th1))
+        _, direc1 = crank_terms(bf, i, th1)
+        mt, dmt = body_torque(i, t1, th1, w1, h, bi, tf, ti, tab, harm, btq)
+        r1 = (mt - bf[i, B_DAMPING] * w1 - 0.5 * direc1 * w1 * w1 - bf[i, B_ZSUM] * w1
+              + scr[i, W_ZW2])
+        dr1 = dmt - bf[i, B_DAMPING] - direc1 * w1 - bf[i, B_ZSUM]
+        scr[i, W_RNEW] = r1
+        scr[i, W_MNEW] = mt
+        a = bf[i, B_INERTIA] + irec_b + bf[i, B_ETAZ]
+        resid[p] = a * (w1 - w0) - scr[i, W_ETAF] - 0.5 * h * (bs[i, S_RLAST] + r1)
         jac[p, p] = a - 0.5 * h * dr1
-    for p in range(cl_el_ptr[c], cl_el_ptr[c + 1]):
-        k = cl_el_idx[p]
-        ia = el_a[k]
-        ib = el_b[k]
-        tha = theta[ia] + 0.5 * h * (omega[ia] + wnew[ia])
-        thb_ = theta[ib] + 0.5 * h * (omega[ib] + wnew[ib])
-        f, fe, fd, fv, ga, gb, ve, dve, ct = element_force(
-            el_code[k], el_par[k], tha, thb_, wnew[ia], wnew[ib])
-        el_f[k] = f
-        el_fe[k] = fe
-        el_ct[k] = ct
-        el_v[k] = ve
-        el_dv[k] = dve * wnew[ia]  # parametric power dV/dtheta_a * omega_a
-        el_pd[k] = (f - fe) * (ga * wnew[ia] - gb * wnew[ib])  # dissipated power
+    for p in range(cl[c, C_E0], cl[c, C_E1]):
+        k = ce_idx[p]
+        ia = ei[k, E_A]
+        ib = ei[k, E_B]
+        wa = scr[ia, W_NEW]
+        wb = scr[ib, W_NEW]
+        tha = bs[ia, S_THETA] + 0.5 * h * (bs[ia, S_OMEGA] + wa)
+        thb = bs[ib, S_THETA] + 0.5 * h * (bs[ib, S_OMEGA] + wb)
+        f, fe, fd, fv, ga, gb, ve, dve, ct = element_force(ei[k, E_CODE], ef, k, tha, thb, wa, wb)
+        escr[k, X_F] = f
+        escr[k, X_FE] = fe
+        escr[k, X_CT] = ct
+        escr[k, X_V] = ve
+        escr[k, X_DV] = dve * wa  # parametric power
+        escr[k, X_PD] = (f - fe) * (ga * wa - gb * wb)  # dissipated power
         kk = fd * 0.5 * h + fv
-        la = local_idx[ia]
-        lb = local_idx[ib]
+        la = bi[ia, B_LOCAL]
+        lb = bi[ib, B_LOCAL]
         if la >= 0:
-            rnew[ia] -= ga * f
+            scr[ia, W_RNEW] -= ga * f
             resid[la] += 0.5 * h * ga * f
             jac[la, la] += 0.5 * h * ga * ga * kk
             if lb >= 0:
                 jac[la, lb] -= 0.5 * h * ga * gb * kk
         if lb >= 0:
-            rnew[ib] += gb * f
+            scr[ib, W_RNEW] += gb * f
             resid[lb] -= 0.5 * h * gb * f
             jac[lb, lb] += 0.5 * h * gb * gb * kk
             if la >= 0:
@@ -319,274 +348,118 @@ def _eval_cluster(c, t1, h, wnew, theta, omega, rlast, zw2, etaf, resid, jac, rn
     return m
 
 
-@njit(cache=True)
-def advance(target_step, dt, every, istate, theta, omega, acc, rlast, mlast, ubuf, vbuf,
-            win_l, win_r, sh_uv_int, acc_e, el_f, el_ct, impacts, gap_steps,
-            st_sum, st_sq, st_max, st_min, env_lo, env_hi,
-            o_theta, o_omega, o_acc, o_sht, o_shw, o_elf, o_elct, o_envlo, o_envhi, o_energy,
-            inertia, damping, fixed, crank, zsum, etaz,
-            sh_left, sh_right, sh_z, sh_eta, sh_delay, sh_buf_off, sh_buf_len, sh_ap_m, sh_ap_g,
-            el_code, el_a, el_b, el_par,
-            tq_code, tq_par, tq_tab_off, tq_tab_n, tab_t, tab_v,
-            tq_harm_off, tq_harm_n, harm_q, harm_a, body_tq_ptr, body_tq_idx,
-            cl_body_ptr, cl_body_idx, cl_el_ptr, cl_el_idx, cl_linear, local_idx, max_cluster):
-    """Advance the state from step istate[0] to `target_step`. Returns a status code.
+@njit(cache=True, inline="always", error_model="numpy")
+def _stat(st, s, x):
+    st[s, ST_SUM] += x
+    st[s, ST_SQ] += x * x
+    if x > st[s, ST_MAX]:
+        st[s, ST_MAX] = x
+    if x < st[s, ST_MIN]:
+        st[s, ST_MIN] = x
+    if x > st[s, ST_HI]:
+        st[s, ST_HI] = x
+    if x < st[s, ST_LO]:
+        st[s, ST_LO] = x
 
-    istate: [step, failed cluster, newton iterations total (low 62 bits)].
-    """
-    nb = theta.shape[0]
-    ns = sh_z.shape[0]
-    ne = el_code.shape[0]
-    ncl = cl_body_ptr.shape[0] - 1
-    h = dt
-    zw2 = np.zeros(nb)
-    etaf = np.zeros(nb)
-    wnew = omega.copy()
-    omega_old = omega.copy()
-    rnew = np.zeros(nb)
-    mnew = np.zeros(nb)
-    vin_new = np.zeros(ns)
-    uin_new = np.zeros(ns)
+
+@njit(cache=True, error_model="numpy")
+def initialize(bs, ss, escr, bf, bi, sf, si, ef, ei, tf, ti, tab, harm, btq, cl, cb_idx,
+               ce_idx, max_cluster):
+    """R, external torque, acceleration and element forces at t = 0 (arriving waves set)."""
+    nb = bs.shape[0]
+    scr = np.zeros((nb, 6))
+    for i in range(nb):
+        scr[i, W_NEW] = bs[i, S_OMEGA]
+    for j in range(sf.shape[0]):
+        scr[si[j, SH_LEFT], W_ZW2] += 2.0 * sf[j, SH_Z] * ss[j, SS_WIN_L]
+        scr[si[j, SH_RIGHT], W_ZW2] += 2.0 * sf[j, SH_Z] * ss[j, SS_WIN_R]
     resid = np.zeros(max_cluster)
     jac = np.zeros((max_cluster, max_cluster))
-    el_fe = np.zeros(ne)
-    el_v = np.zeros(ne)
-    el_dv = np.zeros(ne)
-    el_pd = np.zeros(ne)
-    el_ct_prev = el_ct.copy()
-    # dissipated and parametric power of every element at the start of this call
-    el_dv_prev = np.zeros(ne)
-    el_pd_prev = np.zeros(ne)
-    for k in range(ne):
-        ia = el_a[k]
-        ib = el_b[k]
-        f, fe, _, _, ga, gb, ve, dve, _ = element_force(el_code[k], el_par[k], theta[ia],
-                                                        theta[ib], omega[ia], omega[ib])
-        el_pd_prev[k] = (f - fe) * (ga * omega[ia] - gb * omega[ib])
-        el_dv_prev[k] = dve * omega[ia]
-        el_v[k] = ve
-    nsig = ns + ne
-    n = istate[0]
-    newton_total = istate[2]
-    while n < target_step:
-        t1 = (n + 1) * h
-        # 1. arriving waves at t1
-        for i in range(nb):
-            zw2[i] = 0.0
-            etaf[i] = 0.0
-        for j in range(ns):
-            off = sh_buf_off[j]
-            bl = sh_buf_len[j]
-            m_ap = sh_ap_m[j]
-            if m_ap >= 1:  # first-order Thiran all-pass: lossless fractional delay
-                g = sh_ap_g[j]
-                i1 = n + 1 - m_ap
-                vin = g * vbuf[off + (i1 % bl)] + vbuf[off + ((i1 - 1) % bl)] - g * win_l[j]
-                uin = g * ubuf[off + (i1 % bl)] + ubuf[off + ((i1 - 1) % bl)] - g * win_r[j]
-            else:  # delay below 1.5 steps: linear interpolation
-                pos = (n + 1) - sh_delay[j]
-                vin = _read(vbuf, off, bl, pos)
-                uin = _read(ubuf, off, bl, pos)
-            vin_new[j] = vin
-            uin_new[j] = uin
-            L = sh_left[j]
-            R = sh_right[j]
-            z = sh_z[j]
-            zw2[L] += 2.0 * z * vin
-            zw2[R] += 2.0 * z * uin
-            ez = sh_eta[j] * z
-            etaf[L] += 2.0 * ez * (vin - win_l[j])
-            etaf[R] += 2.0 * ez * (uin - win_r[j])
-        # 2. clusters
-        for i in range(nb):
-            wnew[i] = omega[i] + h * acc[i] if fixed[i] == 0 else 0.0
-        for c in range(ncl):
-            m = cl_body_ptr[c + 1] - cl_body_ptr[c]
-            if m == 0:
-                continue
-            b0 = cl_body_ptr[c]
-            it = 0
-            final = False
-            while True:
-                _eval_cluster(c, t1, h, wnew, theta, omega, rlast, zw2, etaf, resid, jac,
-                              rnew, mnew, el_f, el_fe, el_ct, el_v, el_dv, el_pd,
-                              inertia, damping, fixed, crank, zsum, etaz,
-                              el_code, el_a, el_b, el_par,
-                              tq_code, tq_par, tq_tab_off, tq_tab_n, tab_t, tab_v,
-                              tq_harm_off, tq_harm_n, harm_q, harm_a, body_tq_ptr, body_tq_idx,
-                              cl_body_ptr, cl_body_idx, cl_el_ptr, cl_el_idx, local_idx)
-                it += 1
-                if final:
-                    break
-                for p in range(m):
-                    resid[p] = -resid[p]
-                _solve_inplace(jac, resid, m)
-                err = 0.0
-                for p in range(m):
-                    i = cl_body_idx[b0 + p]
-                    wnew[i] += resid[p]
-                    e = abs(resid[p]) / (1.0 + abs(wnew[i]))
-                    if not (e <= err):  # also catches NaN
-                        err = e
-                if cl_linear[c] == 1:
-                    final = True  # one step is exact; re-evaluate for R(t1)
-                elif err < NEWTON_TOL:
-                    break
-                if it > NEWTON_MAXITER or not math.isfinite(err):
-                    istate[0] = n
-                    istate[1] = c
-                    istate[2] = newton_total
-                    return NEWTON_FAILED
-            newton_total += it
-        # 3. new state, departing waves
-        for i in range(nb):
-            omega_old[i] = omega[i]
-            th1 = theta[i] + 0.5 * h * (omega[i] + wnew[i])
-            # energy: external work, body damping (trapezoid)
-            acc_e[E_WORK] += 0.5 * h * (mlast[i] * omega[i] + mnew[i] * wnew[i])
-            acc_e[E_DAMP_BODY] += 0.5 * h * damping[i] * (omega[i] ** 2 + wnew[i] ** 2)
-            if fixed[i] == 0:
-                irec1, _ = crank_terms(crank, i, th1)
-                acc[i] = (rnew[i] + etaf[i] / h) / (inertia[i] + irec1 + etaz[i])
-            else:
-                acc[i] = 0.0
-                rnew[i] = 0.0
-                mnew[i] = 0.0
-            theta[i] = th1
-            omega[i] = wnew[i]
-            rlast[i] = rnew[i]
-            mlast[i] = mnew[i]
-        for j in range(ns):
-            L = sh_left[j]
-            R = sh_right[j]
-            off = sh_buf_off[j]
-            bl = sh_buf_len[j]
-            slot = off + ((n + 1) % bl)
-            uo = omega[L] - vin_new[j]
-            vo = omega[R] - uin_new[j]
-            prev_u = ubuf[off + (n % bl)]
-            prev_v = vbuf[off + (n % bl)]
-            ubuf[slot] = uo
-            vbuf[slot] = vo
-            sh_uv_int[j, 0] += 0.5 * h * (prev_u + uo)
-            sh_uv_int[j, 1] += 0.5 * h * (prev_v + vo)
-            # work of the end damping torques -eta Z d/dt(w - 2 w_in) on both end bodies
-            ez = sh_eta[j] * sh_z[j]
-            if ez != 0.0:
-                acc_e[E_ETA] -= ez * ((omega[L] - omega_old[L]) - 2.0 * (vin_new[j] - win_l[j])) \
-                    * 0.5 * (omega[L] + omega_old[L])
-                acc_e[E_ETA] -= ez * ((omega[R] - omega_old[R]) - 2.0 * (uin_new[j] - win_r[j])) \
-                    * 0.5 * (omega[R] + omega_old[R])
-            win_l[j] = vin_new[j]
-            win_r[j] = uin_new[j]
-        for k in range(ne):
-            # element dissipation (trapezoid) and parametric work -int dV/dtheta_a w_a dt
-            acc_e[E_DAMP_ELEM] += 0.5 * h * (el_pd_prev[k] + el_pd[k])
-            acc_e[E_PARAM] += 0.5 * h * (el_dv_prev[k] + el_dv[k])
-            el_pd_prev[k] = el_pd[k]
-            el_dv_prev[k] = el_dv[k]
-            if el_code[k] == 3:
-                if el_ct[k] != 0 and el_ct_prev[k] == 0:
-                    impacts[k] += 1
-                if el_ct[k] == 0:
-                    gap_steps[k] += 1
-            el_ct_prev[k] = el_ct[k]
-        n += 1
-        # 4. statistics and envelopes at full rate (shaft mid-span torque, element torque)
-        for j in range(ns):
-            pos = n - 0.5 * sh_delay[j]
-            tm = sh_z[j] * (_read(ubuf, sh_buf_off[j], sh_buf_len[j], pos)
-                            - _read(vbuf, sh_buf_off[j], sh_buf_len[j], pos))
-            _stat(j, tm, st_sum, st_sq, st_max, st_min, env_lo, env_hi)
-        for k in range(ne):
-            tq = el_f[k] * el_par[k, 6] if el_code[k] == 3 else el_f[k]
-            _stat(ns + k, tq, st_sum, st_sq, st_max, st_min, env_lo, env_hi)
-        # 5. output sample
-        if n % every == 0:
-            o = n // every
-            _write_output(o, n, h, theta, omega, acc, ubuf, vbuf, sh_uv_int, sh_z, sh_delay,
-                          sh_buf_off, sh_buf_len, el_f, el_ct, el_code, el_par, el_v,
-                          inertia, crank, acc_e, o_theta, o_omega, o_acc, o_sht, o_shw,
-                          o_elf, o_elct, o_energy)
-            for s in range(nsig):
-                o_envlo[o, s] = env_lo[s]
-                o_envhi[o, s] = env_hi[s]
-                env_lo[s] = np.inf
-                env_hi[s] = -np.inf
-        ok = True
-        for i in range(nb):
-            if not math.isfinite(omega[i]):
-                ok = False
-        if not ok:
-            istate[0] = n
-            istate[2] = newton_total
-            return NOT_FINITE
-    istate[0] = n
-    istate[2] = newton_total
-    return OK
+    for k in range(ei.shape[0]):  # every element, also those between fixed bodies
+        ia = ei[k, E_A]
+        ib = ei[k, E_B]
+        wa = bs[ia, S_OMEGA]
+        wb = bs[ib, S_OMEGA]
+        f, fe, _, _, ga, gb, ve, dve, ct = element_force(ei[k, E_CODE], ef, k, bs[ia, S_THETA],
+                                                        bs[ib, S_THETA], wa, wb)
+        escr[k, X_F] = f
+        escr[k, X_CT] = ct
+        escr[k, X_V] = ve
+        escr[k, X_DV] = dve * wa
+        escr[k, X_PD] = (f - fe) * (ga * wa - gb * wb)
+    for c in range(cl.shape[0]):
+        # h = 0: the trial state is the state at t = 0 itself
+        _eval_cluster(c, 0.0, 0.0, bs, scr, resid, jac, escr, bf, bi, ef, ei, tf, ti, tab,
+                      harm, btq, cl, cb_idx, ce_idx)
+    for i in range(nb):
+        if bi[i, B_FIXED] == 1:
+            bs[i, S_ACC] = 0.0
+            bs[i, S_RLAST] = 0.0
+            bs[i, S_MLAST] = 0.0
+        else:
+            irec, _ = crank_terms(bf, i, bs[i, S_THETA])
+            bs[i, S_RLAST] = scr[i, W_RNEW]
+            bs[i, S_MLAST] = scr[i, W_MNEW]
+            bs[i, S_ACC] = scr[i, W_RNEW] / (bf[i, B_INERTIA] + irec + bf[i, B_ETAZ])
+    for k in range(ei.shape[0]):
+        escr[k, X_DV_PREV] = escr[k, X_DV]
+        escr[k, X_PD_PREV] = escr[k, X_PD]
+        escr[k, X_CT_PREV] = escr[k, X_CT]
 
 
-@njit(cache=True, inline="always")
-def _stat(s, x, st_sum, st_sq, st_max, st_min, env_lo, env_hi):
-    st_sum[s] += x
-    st_sq[s] += x * x
-    if x > st_max[s]:
-        st_max[s] = x
-    if x < st_min[s]:
-        st_min[s] = x
-    if x > env_hi[s]:
-        env_hi[s] = x
-    if x < env_lo[s]:
-        env_lo[s] = x
-
-
-@njit(cache=True)
-def _write_output(o, n, h, theta, omega, acc, ubuf, vbuf, sh_uv_int, sh_z, sh_delay,
-                  sh_buf_off, sh_buf_len, el_f, el_ct, el_code, el_par, el_v, inertia, crank,
-                  acc_e, o_theta, o_omega, o_acc, o_sht, o_shw, o_elf, o_elct, o_energy):
-    nb = theta.shape[0]
-    ns = sh_z.shape[0]
-    ne = el_f.shape[0]
+@njit(cache=True, error_model="numpy")
+def write_output(o, n, h, bs, ubuf, vbuf, ss, escr, st, acc_e, bf, sf, si, ei, ef,
+                 o_body, o_sht, o_shw, o_elf, o_elct, o_env, o_energy):
+    """Store output sample o (state after step n)."""
+    nb = bs.shape[0]
+    ns = sf.shape[0]
+    ne = ei.shape[0]
     ke = 0.0
     for i in range(nb):
-        o_theta[o, i] = theta[i]
-        o_omega[o, i] = omega[i]
-        o_acc[o, i] = acc[i]
-        irec, _ = crank_terms(crank, i, theta[i])
-        ke += 0.5 * (inertia[i] + irec) * omega[i] * omega[i]
+        o_body[o, i, 0] = bs[i, S_THETA]
+        o_body[o, i, 1] = bs[i, S_OMEGA]
+        o_body[o, i, 2] = bs[i, S_ACC]
+        irec, _ = crank_terms(bf, i, bs[i, S_THETA])
+        ke += 0.5 * (bf[i, B_INERTIA] + irec) * bs[i, S_OMEGA] ** 2
     eshaft = 0.0
     for j in range(ns):
-        off = sh_buf_off[j]
-        bl = sh_buf_len[j]
-        pos = n - 0.5 * sh_delay[j]
-        o_sht[o, j] = sh_z[j] * (_read(ubuf, off, bl, pos) - _read(vbuf, off, bl, pos))
+        off = si[j, SH_OFF]
+        bl = si[j, SH_LEN]
+        d = sf[j, SH_DELAY]
+        pos = n - 0.5 * d
+        o_sht[o, j] = sf[j, SH_Z] * (_read(ubuf, off, bl, pos) - _read(vbuf, off, bl, pos))
         o_shw[o, j, 0] = ubuf[off + (n % bl)]
         o_shw[o, j, 1] = vbuf[off + (n % bl)]
-        o_shw[o, j, 2] = sh_uv_int[j, 0]
-        o_shw[o, j, 3] = sh_uv_int[j, 1]
+        o_shw[o, j, 2] = ss[j, SS_U_INT]
+        o_shw[o, j, 3] = ss[j, SS_V_INT]
         # energy held by the shaft: Z * int_0^tau (u^2 + v^2) ds over the delay lines
-        d = sh_delay[j]
-        m = int(math.floor(d))
+        mm = int(math.floor(d))
         sacc = 0.0
-        for q in range(m):
+        for q in range(mm):
             u0 = ubuf[off + ((n - q) % bl)]
             u1 = ubuf[off + ((n - q - 1) % bl)]
             v0 = vbuf[off + ((n - q) % bl)]
             v1 = vbuf[off + ((n - q - 1) % bl)]
             sacc += 0.5 * (u0 * u0 + u1 * u1 + v0 * v0 + v1 * v1)
-        frac = d - m
+        frac = d - mm
         if frac > 0.0:
-            u0 = ubuf[off + ((n - m) % bl)]
-            v0 = vbuf[off + ((n - m) % bl)]
+            u0 = ubuf[off + ((n - mm) % bl)]
+            v0 = vbuf[off + ((n - mm) % bl)]
             ue = _read(ubuf, off, bl, n - d)
             ve = _read(vbuf, off, bl, n - d)
             sacc += 0.5 * frac * (u0 * u0 + ue * ue + v0 * v0 + ve * ve)
-        eshaft += sh_z[j] * sacc * h
+        eshaft += sf[j, SH_Z] * sacc * h
     velas = 0.0
     for k in range(ne):
-        o_elf[o, k] = el_f[k] * el_par[k, 6] if el_code[k] == 3 else el_f[k]
-        o_elct[o, k] = el_ct[k]
-        velas += el_v[k]
+        f = escr[k, X_F]
+        o_elf[o, k] = f * ef[k, 6] if ei[k, E_CODE] == EL_GEAR_CODE else f
+        o_elct[o, k] = int(escr[k, X_CT])
+        velas += escr[k, X_V]
+    for s in range(ns + ne):
+        o_env[o, s, 0] = st[s, ST_LO]
+        o_env[o, s, 1] = st[s, ST_HI]
+        st[s, ST_LO] = np.inf
+        st[s, ST_HI] = -np.inf
     o_energy[o, 0] = acc_e[E_WORK]
     o_energy[o, 1] = ke
     o_energy[o, 2] = eshaft
@@ -597,49 +470,171 @@ def _write_output(o, n, h, theta, omega, acc, ubuf, vbuf, sh_uv_int, sh_z, sh_de
     o_energy[o, 7] = acc_e[E_ETA]
 
 
-@njit(cache=True)
-def initialize(theta, omega, acc, rlast, mlast, win_l, win_r, el_f, el_ct,
-               inertia, damping, fixed, crank, zsum, etaz, sh_left, sh_right, sh_z,
-               el_code, el_a, el_b, el_par,
-               tq_code, tq_par, tq_tab_off, tq_tab_n, tab_t, tab_v,
-               tq_harm_off, tq_harm_n, harm_q, harm_a, body_tq_ptr, body_tq_idx,
-               cl_body_ptr, cl_body_idx, cl_el_ptr, cl_el_idx, local_idx, max_cluster):
-    """R, external torque, acceleration and element forces at t = 0 (arriving waves set)."""
-    nb = theta.shape[0]
-    ns = sh_z.shape[0]
-    ne = el_code.shape[0]
-    zw2 = np.zeros(nb)
-    etaf = np.zeros(nb)
-    for j in range(ns):
-        zw2[sh_left[j]] += 2.0 * sh_z[j] * win_l[j]
-        zw2[sh_right[j]] += 2.0 * sh_z[j] * win_r[j]
-    resid = np.zeros(max_cluster)
-    jac = np.zeros((max_cluster, max_cluster))
-    el_fe = np.zeros(ne)
-    el_v = np.zeros(ne)
-    el_dv = np.zeros(ne)
-    el_pd = np.zeros(ne)
-    for c in range(cl_body_ptr.shape[0] - 1):
-        # h = 0: the trial state is the state at t = 0 itself
-        _eval_cluster(c, 0.0, 0.0, omega, theta, omega, rlast, zw2, etaf, resid, jac,
-                      rlast, mlast, el_f, el_fe, el_ct, el_v, el_dv, el_pd,
-                      inertia, damping, fixed, crank, zsum, etaz,
-                      el_code, el_a, el_b, el_par,
-                      tq_code, tq_par, tq_tab_off, tq_tab_n, tab_t, tab_v,
-                      tq_harm_off, tq_harm_n, harm_q, harm_a, body_tq_ptr, body_tq_idx,
-                      cl_body_ptr, cl_body_idx, cl_el_ptr, cl_el_idx, local_idx)
-    for k in range(ne):  # elements of clusters without free bodies
-        if cl_body_ptr.shape[0] > 0:
-            f, _, _, _, _, _, _, _, ct = element_force(el_code[k], el_par[k], theta[el_a[k]],
-                                                       theta[el_b[k]], omega[el_a[k]],
-                                                       omega[el_b[k]])
-            el_f[k] = f
-            el_ct[k] = ct
-    for i in range(nb):
-        if fixed[i] == 1:
-            acc[i] = 0.0
-            rlast[i] = 0.0
-            mlast[i] = 0.0
-        else:
-            irec, _ = crank_terms(crank, i, theta[i])
-            acc[i] = rlast[i] / (inertia[i] + irec + etaz[i])
+@njit(cache=True, error_model="numpy", _nrt=False)
+def advance(target_step, dt, every, istate, bs, ubuf, vbuf, ss, escr, gc, st, acc_e, scr,
+            resid, jac,
+            o_body, o_sht, o_shw, o_elf, o_elct, o_env, o_energy,
+            bf, bi, sf, si, ef, ei, tf, ti, tab, harm, btq, cl, cb_idx, ce_idx, max_cluster):
+    """Advance the state from step istate[0] to `target_step`. Returns a status code.
+
+    istate: [step, failed cluster, Newton evaluations so far].
+    """
+    nb = bs.shape[0]
+    ns = sf.shape[0]
+    ne = ei.shape[0]
+    ncl = cl.shape[0]
+    h = dt
+    n = istate[0]
+    evals = istate[2]
+    while n < target_step:
+        t1 = (n + 1) * h
+        # 1. waves arriving at t1 and the known forcing they bring
+        for i in range(nb):
+            scr[i, W_ZW2] = 0.0
+            scr[i, W_ETAF] = 0.0
+        for j in range(ns):
+            off = si[j, SH_OFF]
+            bl = si[j, SH_LEN]
+            base = si[j, SH_BASE]
+            if base >= 0:  # centred 4-point Lagrange at i0 + mu, i0 = n - base (passive)
+                i0 = n - base
+                c0 = sf[j, SH_C0]
+                c1 = sf[j, SH_C1]
+                c2 = sf[j, SH_C2]
+                c3 = sf[j, SH_C3]
+                q0 = off + ((i0 - 1) % bl)
+                q1 = off + (i0 % bl)
+                q2 = off + ((i0 + 1) % bl)
+                q3 = off + ((i0 + 2) % bl)
+                vin = c0 * vbuf[q0] + c1 * vbuf[q1] + c2 * vbuf[q2] + c3 * vbuf[q3]
+                uin = c0 * ubuf[q0] + c1 * ubuf[q1] + c2 * ubuf[q2] + c3 * ubuf[q3]
+            else:  # delay below 2 steps: linear interpolation
+                pos = (n + 1) - sf[j, SH_DELAY]
+                vin = _read(vbuf, off, bl, pos)
+                uin = _read(ubuf, off, bl, pos)
+            ss[j, SS_VIN_NEW] = vin
+            ss[j, SS_UIN_NEW] = uin
+            L = si[j, SH_LEFT]
+            R = si[j, SH_RIGHT]
+            z = sf[j, SH_Z]
+            scr[L, W_ZW2] += 2.0 * z * vin
+            scr[R, W_ZW2] += 2.0 * z * uin
+            ez = sf[j, SH_ETA] * z
+            scr[L, W_ETAF] += 2.0 * ez * (vin - ss[j, SS_WIN_L])
+            scr[R, W_ETAF] += 2.0 * ez * (uin - ss[j, SS_WIN_R])
+        # 2. clusters: trapezoid, Newton from an explicit predictor
+        for i in range(nb):
+            scr[i, W_NEW] = bs[i, S_OMEGA] + h * bs[i, S_ACC] if bi[i, B_FIXED] == 0 else 0.0
+        for c in range(ncl):
+            b0 = cl[c, C_B0]
+            m = cl[c, C_B1] - b0
+            if m == 0:
+                continue
+            it = 0
+            final = False
+            while True:
+                _eval_cluster(c, t1, h, bs, scr, resid, jac, escr, bf, bi, ef, ei, tf, ti,
+                              tab, harm, btq, cl, cb_idx, ce_idx)
+                it += 1
+                if final:
+                    break
+                for p in range(m):
+                    resid[p] = -resid[p]
+                _solve_inplace(jac, resid, m)
+                err = 0.0
+                for p in range(m):
+                    i = cb_idx[b0 + p]
+                    scr[i, W_NEW] += resid[p]
+                    e = abs(resid[p]) / (1.0 + abs(scr[i, W_NEW]))
+                    if not (e <= err):  # also catches NaN
+                        err = e
+                if cl[c, C_LINEAR] == 1:
+                    final = True  # one step is exact; evaluate once more for R(t1)
+                elif err < NEWTON_TOL:
+                    break
+                if it > NEWTON_MAXITER or not math.isfinite(err):
+                    istate[0] = n
+                    istate[1] = c
+                    istate[2] = evals
+                    return NEWTON_FAILED
+            evals += it
+        # 3. new state; energy bookkeeping (trapezoid)
+        for i in range(nb):
+            w0 = bs[i, S_OMEGA]
+            w1 = scr[i, W_NEW]
+            scr[i, W_OLD] = w0
+            if bi[i, B_FIXED] == 1:
+                scr[i, W_RNEW] = 0.0
+                scr[i, W_MNEW] = 0.0
+            acc_e[E_WORK] += 0.5 * h * (bs[i, S_MLAST] * w0 + scr[i, W_MNEW] * w1)
+            acc_e[E_DAMP_BODY] += 0.5 * h * bf[i, B_DAMPING] * (w0 * w0 + w1 * w1)
+            th1 = bs[i, S_THETA] + 0.5 * h * (w0 + w1)
+            if bi[i, B_FIXED] == 0:
+                irec1, _ = crank_terms(bf, i, th1)
+                bs[i, S_ACC] = ((scr[i, W_RNEW] + scr[i, W_ETAF] / h)
+                                / (bf[i, B_INERTIA] + irec1 + bf[i, B_ETAZ]))
+            else:
+                bs[i, S_ACC] = 0.0
+            bs[i, S_THETA] = th1
+            bs[i, S_OMEGA] = w1
+            bs[i, S_RLAST] = scr[i, W_RNEW]
+            bs[i, S_MLAST] = scr[i, W_MNEW]
+        # departing waves into the delay lines
+        for j in range(ns):
+            L = si[j, SH_LEFT]
+            R = si[j, SH_RIGHT]
+            off = si[j, SH_OFF]
+            bl = si[j, SH_LEN]
+            vin = ss[j, SS_VIN_NEW]
+            uin = ss[j, SS_UIN_NEW]
+            uo = bs[L, S_OMEGA] - vin
+            vo = bs[R, S_OMEGA] - uin
+            prev = off + (n % bl)
+            ss[j, SS_U_INT] += 0.5 * h * (ubuf[prev] + uo)
+            ss[j, SS_V_INT] += 0.5 * h * (vbuf[prev] + vo)
+            slot = off + ((n + 1) % bl)
+            ubuf[slot] = uo
+            vbuf[slot] = vo
+            ez = sf[j, SH_ETA] * sf[j, SH_Z]
+            if ez != 0.0:  # work of the end damping torques -eta Z d/dt(omega - 2 w_in)
+                wl0 = scr[L, W_OLD]
+                wl1 = bs[L, S_OMEGA]
+                wr0 = scr[R, W_OLD]
+                wr1 = bs[R, S_OMEGA]
+                acc_e[E_ETA] -= ez * ((wl1 - wl0) - 2.0 * (vin - ss[j, SS_WIN_L])) * 0.5 * (wl0 + wl1)
+                acc_e[E_ETA] -= ez * ((wr1 - wr0) - 2.0 * (uin - ss[j, SS_WIN_R])) * 0.5 * (wr0 + wr1)
+            ss[j, SS_WIN_L] = vin
+            ss[j, SS_WIN_R] = uin
+        for k in range(ne):
+            acc_e[E_DAMP_ELEM] += 0.5 * h * (escr[k, X_PD_PREV] + escr[k, X_PD])
+            acc_e[E_PARAM] += 0.5 * h * (escr[k, X_DV_PREV] + escr[k, X_DV])
+            escr[k, X_PD_PREV] = escr[k, X_PD]
+            escr[k, X_DV_PREV] = escr[k, X_DV]
+            if ei[k, E_CODE] == EL_GEAR_CODE:
+                if escr[k, X_CT] != 0.0 and escr[k, X_CT_PREV] == 0.0:
+                    gc[k, G_IMPACTS] += 1
+                if escr[k, X_CT] == 0.0:
+                    gc[k, G_GAP] += 1
+            escr[k, X_CT_PREV] = escr[k, X_CT]
+        n += 1
+        # 4. statistics and envelopes at full rate (shaft mid-span, element torques)
+        for j in range(ns):
+            pos = n - 0.5 * sf[j, SH_DELAY]
+            off = si[j, SH_OFF]
+            bl = si[j, SH_LEN]
+            _stat(st, j, sf[j, SH_Z] * (_read(ubuf, off, bl, pos) - _read(vbuf, off, bl, pos)))
+        for k in range(ne):
+            f = escr[k, X_F]
+            _stat(st, ns + k, f * ef[k, 6] if ei[k, E_CODE] == EL_GEAR_CODE else f)
+        # 5. output sample
+        if n % every == 0:
+            write_output(n // every, n, h, bs, ubuf, vbuf, ss, escr, st, acc_e, bf, sf, si,
+                         ei, ef, o_body, o_sht, o_shw, o_elf, o_elct, o_env, o_energy)
+            for i in range(nb):
+                if not math.isfinite(bs[i, S_OMEGA]):
+                    istate[0] = n
+                    istate[2] = evals
+                    return NOT_FINITE
+    istate[0] = n
+    istate[2] = evals
+    return OK

@@ -12,7 +12,7 @@ from .errors import DrivelineError
 from .kernel import ENERGY_COLUMNS
 
 if TYPE_CHECKING:  # pragma: no cover
-    from .simulate import Run
+    from .runner import Run
 
 
 @dataclass(frozen=True)
@@ -71,9 +71,9 @@ class Result:
         self._elements = {e.name: k for k, e in enumerate(d.massless())}
         self._gears = {g.name for g in d.gears}
         # copies of the full-rate statistics at this moment (the run goes on)
-        self._st = (run.st_sum.copy(), run.st_sq.copy(), run.st_max.copy(), run.st_min.copy())
-        self._impacts = run.impacts.copy()
-        self._gap_steps = run.gap_steps.copy()
+        self._st = run.st.copy()
+        self._impacts = run.gc[:, 0].copy()
+        self._gap_steps = run.gc[:, 1].copy()
 
     # -- names --------------------------------------------------------------------------
     def names(self) -> list[str]:
@@ -123,8 +123,8 @@ class Result:
             return r.o_elf[:n, i]
         if kind == "contact":
             return r.o_elct[:n, i].astype(float)
-        arr = {"angle": r.o_theta, "speed": r.o_omega, "acceleration": r.o_acc}[kind]
-        return arr[:n, i]
+        col = {"angle": 0, "speed": 1, "acceleration": 2}[kind]
+        return r.o_body[:n, i, col]
 
     # -- statistics ---------------------------------------------------------------------
     def _torque_slot(self, name: str) -> int | None:
@@ -145,7 +145,8 @@ class Result:
         if slot is None:
             x = self[name]
             return x, x
-        return self._run.o_envlo[: self._n, slot], self._run.o_envhi[: self._n, slot]
+        env = self._run.o_env[: self._n, slot]
+        return env[:, 0], env[:, 1]
 
     def stats(self, name: str) -> Stats:
         """Max, min, mean, RMS; for torques over every integration step."""
@@ -154,10 +155,9 @@ class Result:
             x = self[name]
             return Stats(float(x.max()), float(x.min()), float(x.mean()),
                          float(np.sqrt(np.mean(x * x))))
-        s, q, mx, mn = self._st
+        s, q, mx, mn = self._st[slot, :4]
         count = self.steps_done + 1
-        return Stats(float(mx[slot]), float(mn[slot]), float(s[slot] / count),
-                     float(np.sqrt(max(q[slot] / count, 0.0))))
+        return Stats(float(mx), float(mn), float(s / count), float(np.sqrt(max(q / count, 0.0))))
 
     def gear_summary(self, name: str) -> GearSummary:
         """Tooth impacts and the fraction of time out of contact of gear `name`."""

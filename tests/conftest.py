@@ -37,7 +37,7 @@ def sim():
     except (ImportError, AttributeError) as exc:  # the kernel is not written yet
         pytest.skip(f"solver.simulate not available yet: {exc!r}")
     if not callable(simulate):
-        from solver.simulate import simulate
+        from solver.runner import simulate
     return types.SimpleNamespace(simulate=simulate, loads=loads, load=load, solver=solver)
 
 

@@ -8,7 +8,7 @@ import os
 import numpy as np
 import pytest
 
-from solver.campbell import Excitation, campbell, excitation_orders
+from solver.campbell_diagram import Excitation, campbell, excitation_orders
 from solver.errors import DrivelineError
 from solver.modal import modes
 from solver.model import Body, Driveline, EngineTorque, Gear, MotorTorque, Shaft, Spring

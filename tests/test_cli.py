@@ -30,7 +30,7 @@ def _simulate_available() -> bool:
     # find_spec does not import solver.simulate: importing the submodule in this process
     # would shadow the lazy `solver.simulate` function with the module for other tests.
     try:
-        return importlib.util.find_spec("solver.simulate") is not None
+        return importlib.util.find_spec("solver.runner") is not None
     except ImportError:
         return False
 

@@ -574,7 +574,7 @@ def numeric_edit(draw):
 
 
 # fields whose valid range also depends on another field
-_COUPLED = ("bore", "time_step", "output_step")
+_COUPLED = ("bore", "diameter", "time_step", "output_step")  # bore < diameter couples the two
 
 
 @settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])

@@ -564,7 +564,7 @@ def _simulate_or_skip():
     # import the function from its module: once the submodule solver.simulate is imported,
     # the package attribute solver.simulate is the module, not the function
     try:
-        from solver.simulate import simulate
+        from solver.runner import simulate
 
         return simulate
     except (ImportError, AttributeError) as exc:

@@ -229,7 +229,10 @@ def test_step_response_fractional_delay_converges(sim):
             err = np.abs(got - sr.torque(t, xi)) / PEAK
             kinks = np.concatenate([2 * k * TAU + np.array([xi, 2 - xi]) * TAU for k in range(5)])
             since = t[:, None] - kinks[None, :]
-            near = np.any((since > -3 * dt) & (since < 0.25 * TAU), axis=1)
+            # a 4-point Lagrange stencil reaches 2 samples ahead of the kink on each pass
+            # through a delay line, and the kink has passed up to 4 delay lines by 8 tau:
+            # exclude 8 samples before each kink as "next to it"
+            near = np.any((since > -8 * dt) & (since < 0.25 * TAU), axis=1)
             worst_far = max(worst_far, err[~near].max())
             worst = max(worst, err.max())
         e_far.append(worst_far)

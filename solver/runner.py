@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 import os
 import time as _time
 from typing import Callable
@@ -57,12 +56,10 @@ class Run:
                 f"the results would need {need / 2**30:.1f} GiB (limit {limit / 2**30:.1f} GiB): "
                 f"{n_out} samples; use an output_step of at least {min_step:.3g} s or a "
                 f"shorter duration", element="simulation", field="output_step")
-        f = np.float64
-        self.theta = a.theta0.copy()
-        self.omega = a.omega0.copy()
-        self.acc = np.zeros(nb)
-        self.rlast = np.zeros(nb)
-        self.mlast = np.zeros(nb)
+        K = kernel
+        self.bs = np.zeros((nb, 5))
+        self.bs[:, K.S_THETA] = a.theta0
+        self.bs[:, K.S_OMEGA] = a.omega0
         total = int(a.sh_buf_len.sum())
         self.ubuf = np.zeros(total)
         self.vbuf = np.zeros(total)
@@ -74,74 +71,45 @@ class Run:
             s = np.maximum(k * dt, -driveline.shafts[j].transit_time)
             self.ubuf[off + (k % ln)] = a.sh_u0[j] - a.sh_slope[j] * s
             self.vbuf[off + (k % ln)] = a.sh_v0[j] + a.sh_slope[j] * s
-        # waves arriving at t = 0 come from the initial (steady) histories
-        taus = np.array([s.transit_time for s in driveline.shafts])
-        self.win_l = a.sh_v0 - a.sh_slope * taus
-        self.win_r = a.sh_u0 + a.sh_slope * taus
-        self.sh_uv_int = np.zeros((ns, 2))
-        self.acc_e = np.zeros(8)
-        self.el_f = np.zeros(ne)
-        self.el_ct = np.zeros(ne, np.int64)
-        self.impacts = np.zeros(ne, np.int64)
-        self.gap_steps = np.zeros(ne, np.int64)
+        self.ss = np.zeros((ns, 6))
+        taus = np.array([sh.transit_time for sh in driveline.shafts])
+        # waves arriving at t = 0 left the far end at -tau
+        self.ss[:, K.SS_WIN_L] = a.sh_v0 - a.sh_slope * taus
+        self.ss[:, K.SS_WIN_R] = a.sh_u0 + a.sh_slope * taus
+        self.escr = np.zeros((ne, 9))
+        self.gc = np.zeros((ne, 2), np.int64)
         nsig = ns + ne
-        self.st_sum = np.zeros(nsig)
-        self.st_sq = np.zeros(nsig)
-        self.st_max = np.full(nsig, -np.inf)
-        self.st_min = np.full(nsig, np.inf)
-        self.env_lo = np.full(nsig, np.inf)
-        self.env_hi = np.full(nsig, -np.inf)
-        self.o_theta = np.zeros((n_out, nb), f)
-        self.o_omega = np.zeros((n_out, nb), f)
-        self.o_acc = np.zeros((n_out, nb), f)
-        self.o_sht = np.zeros((n_out, ns), f)
-        self.o_shw = np.zeros((n_out, ns, 4), f)
-        self.o_elf = np.zeros((n_out, ne), f)
+        self.st = np.zeros((nsig, 6))
+        self.acc_e = np.zeros(8)
+        self.o_body = np.zeros((n_out, nb, 3))
+        self.o_sht = np.zeros((n_out, ns))
+        self.o_shw = np.zeros((n_out, ns, 4))
+        self.o_elf = np.zeros((n_out, ne))
         self.o_elct = np.zeros((n_out, ne), np.int8)
-        self.o_envlo = np.zeros((n_out, nsig), f)
-        self.o_envhi = np.zeros((n_out, nsig), f)
-        self.o_energy = np.zeros((n_out, len(kernel.ENERGY_COLUMNS)), f)
+        self.o_env = np.zeros((n_out, nsig, 2))
+        self.o_energy = np.zeros((n_out, len(K.ENERGY_COLUMNS)))
         self.istate = np.zeros(3, np.int64)
         self.wall_time = 0.0
-        kernel.initialize(
-            self.theta, self.omega, self.acc, self.rlast, self.mlast, self.win_l, self.win_r,
-            self.el_f, self.el_ct, a.inertia, a.damping, a.fixed, a.crank, a.zsum, a.etaz,
-            a.sh_left, a.sh_right, a.sh_z, a.el_code, a.el_a, a.el_b, a.el_par,
-            a.tq_code, a.tq_par, a.tq_tab_off, a.tq_tab_n, a.tab_t, a.tab_v,
-            a.tq_harm_off, a.tq_harm_n, a.harm_q, a.harm_a, a.body_tq_ptr, a.body_tq_idx,
-            a.cl_body_ptr, a.cl_body_idx, a.cl_el_ptr, a.cl_el_idx, a.local_idx,
-            a.max_cluster)
-        kernel._write_output(
-            0, 0, self.steps.time_step, self.theta, self.omega, self.acc, self.ubuf,
-            self.vbuf, self.sh_uv_int, a.sh_z, a.sh_delay, a.sh_buf_off, a.sh_buf_len,
-            self.el_f, self.el_ct, a.el_code, a.el_par, np.zeros(ne), a.inertia, a.crank,
-            self.acc_e, self.o_theta, self.o_omega, self.o_acc, self.o_sht, self.o_shw,
-            self.o_elf, self.o_elct, self.o_energy)
+        self._model = a.packed() + (a.max_cluster,)
+        bf, bi, sf, si, ef, ei, tf, ti, tab, harm, btq, cl, cb_idx, ce_idx, mc = self._model
+        K.initialize(self.bs, self.ss, self.escr, *self._model)
+        K.write_output(0, 0, dt, self.bs, self.ubuf, self.vbuf, self.ss, self.escr, self.st,
+                       self.acc_e, bf, sf, si, ei, ef, self.o_body, self.o_sht, self.o_shw,
+                       self.o_elf, self.o_elct, self.o_env, self.o_energy)
         first = np.concatenate([self.o_sht[0], self.o_elf[0]])
-        self.st_sum[:] = first
-        self.st_sq[:] = first**2
-        self.st_max[:] = first
-        self.st_min[:] = first
-        self.o_envlo[0] = first
-        self.o_envhi[0] = first
-        # the elastic energy at t = 0 (the kernel stores it from the next sample on)
-        self.o_energy[0, 3] = _elastic_energy(a, self.theta, self.omega)
-        self._static = (
-            a.inertia, a.damping, a.fixed, a.crank, a.zsum, a.etaz,
-            a.sh_left, a.sh_right, a.sh_z, a.sh_eta, a.sh_delay, a.sh_buf_off, a.sh_buf_len,
-            a.sh_ap_m, a.sh_ap_g,
-            a.el_code, a.el_a, a.el_b, a.el_par,
-            a.tq_code, a.tq_par, a.tq_tab_off, a.tq_tab_n, a.tab_t, a.tab_v,
-            a.tq_harm_off, a.tq_harm_n, a.harm_q, a.harm_a, a.body_tq_ptr, a.body_tq_idx,
-            a.cl_body_ptr, a.cl_body_idx, a.cl_el_ptr, a.cl_el_idx, a.cl_linear, a.local_idx,
-            a.max_cluster)
-        self._state = (
-            self.istate, self.theta, self.omega, self.acc, self.rlast, self.mlast,
-            self.ubuf, self.vbuf, self.win_l, self.win_r, self.sh_uv_int, self.acc_e,
-            self.el_f, self.el_ct, self.impacts, self.gap_steps,
-            self.st_sum, self.st_sq, self.st_max, self.st_min, self.env_lo, self.env_hi,
-            self.o_theta, self.o_omega, self.o_acc, self.o_sht, self.o_shw, self.o_elf,
-            self.o_elct, self.o_envlo, self.o_envhi, self.o_energy)
+        self.st[:, K.ST_SUM] = first
+        self.st[:, K.ST_SQ] = first**2
+        self.st[:, K.ST_MAX] = first
+        self.st[:, K.ST_MIN] = first
+        self.st[:, K.ST_LO] = np.inf
+        self.st[:, K.ST_HI] = -np.inf
+        self.o_env[0, :, 0] = first
+        self.o_env[0, :, 1] = first
+        mc = self._model[-1]
+        scratch = (np.zeros((nb, 6)), np.zeros(mc), np.zeros((mc, mc)))
+        self._state = (self.istate, self.bs, self.ubuf, self.vbuf, self.ss, self.escr,
+                       self.gc, self.st, self.acc_e, *scratch, self.o_body, self.o_sht, self.o_shw,
+                       self.o_elf, self.o_elct, self.o_env, self.o_energy)
 
     # -- progress -----------------------------------------------------------------------
     @property
@@ -185,7 +153,7 @@ class Run:
             target = min(self.steps.n_steps, self.step + max(1, round(seconds / self.steps.time_step)))
         t0 = _time.perf_counter()
         status = kernel.advance(target, self.steps.time_step, self.steps.output_every,
-                                *self._state, *self._static)
+                                *self._state, *self._model)
         self.wall_time += _time.perf_counter() - t0
         if status != kernel.OK:
             self._raise(status)
@@ -209,15 +177,6 @@ class Run:
         """The results so far (a complete :class:`Result` once :attr:`done`)."""
         n_done = self.step // self.steps.output_every + 1
         return Result(self, n_done)
-
-
-def _elastic_energy(a: Assembly, theta: np.ndarray, omega: np.ndarray) -> float:
-    total = 0.0
-    for k in range(len(a.el_code)):
-        out = kernel.element_force(a.el_code[k], a.el_par[k], theta[a.el_a[k]],
-                                   theta[a.el_b[k]], omega[a.el_a[k]], omega[a.el_b[k]])
-        total += out[6]
-    return total
 
 
 def simulate(driveline: Driveline, duration: float | None = None,
@@ -332,4 +291,3 @@ torque = 1.0
 
 
 __all__ = ["Run", "simulate", "warm_up"]
-_ = math
