@@ -104,6 +104,8 @@ class Explorer:
         self._started: dict[int, float] = {}
         self.errors: list[str] = []
         """Every error message shown to the user (for tests)."""
+        self.first_shown: dict[int, float] = {}
+        """Generation -> seconds from its post to its first plot sent (for the benchmark)."""
 
         self._configure(server)
         self._build_gui(server.gui)
@@ -146,7 +148,7 @@ class Explorer:
 
         self.plot_window = gui.add_panel()
         with self.plot_window.add_tab("Plots", viser.Icon.CHART_LINE):
-            self.view = PlotPanel(gui, self._on_selection)
+            self.view = PlotPanel(gui, self._on_selection, flush=self.server.flush)
         with self.plot_window.add_tab("Summary", viser.Icon.TABLE):
             self.view.attach_table(gui.add_markdown("(no result yet)"))
         self.plot_window.dock_left()
@@ -242,8 +244,9 @@ class Explorer:
         if self._baseline_wanted is not None:
             label, driveline = self._baseline_wanted
             runs.append(RunSpec("baseline", driveline, label))
+        posted = time.perf_counter()
         gen = self.worker.post(runs)
-        self._started[gen] = time.perf_counter()
+        self._started[gen] = posted
         self.progress.animated = True
         return gen
 
@@ -251,8 +254,10 @@ class Explorer:
     def partial(self, generation: int, run: RunSpec, result: Any, fraction: float) -> None:
         publish = lambda show: self.worker.publish_if_current(generation, show)  # noqa: E731
         if run.tag == "current" and self.worker.is_current(generation):
-            self.view.update(publish, driveline=run.driveline, result=result, complete=False,
-                             generation=generation, frequencies=self._frequencies.get(run.driveline, ()))
+            if self.view.update(publish, driveline=run.driveline, result=result, complete=False,
+                                generation=generation,
+                                frequencies=self._frequencies.get(run.driveline, ())):
+                self._mark_first_shown(generation)
         self.worker.publish_if_current(generation, lambda: self._progress(fraction))
 
     def finished(self, generation: int, run: RunSpec, result: Any) -> None:
@@ -263,6 +268,7 @@ class Explorer:
             freqs = self._modes(run.driveline)
             if self.view.update(publish, driveline=run.driveline, result=result, complete=True,
                                 generation=generation, frequencies=freqs):
+                self._mark_first_shown(generation)
                 self.about.content = summary.driveline_markdown(run.driveline, freqs)
                 wall = time.perf_counter() - self._started.get(generation, time.perf_counter())
                 self.status.content = (f"{run.driveline.simulation.duration:g} s simulated in "
@@ -286,6 +292,10 @@ class Explorer:
             self.progress.animated = False
         self.worker.publish_if_current(generation, done)
         self._started.pop(generation - 16, None)
+
+    def _mark_first_shown(self, generation: int) -> None:
+        if generation not in self.first_shown and generation in self._started:
+            self.first_shown[generation] = time.perf_counter() - self._started[generation]
 
     def _progress(self, fraction: float) -> None:
         self.progress.value = round(100.0 * fraction, 1)

@@ -23,7 +23,7 @@ def warm_up() -> float:
     """Compile (or load from numba's on-disk cache) the solver kernel; seconds taken."""
     t0 = time.perf_counter()
     try:
-        from solver.simulate import warm_up as solver_warm_up
+        from solver.runner import warm_up as solver_warm_up
     except ImportError:
         return 0.0
     solver_warm_up()

@@ -64,7 +64,10 @@ def _envelope(result: Any, signal: str) -> tuple[np.ndarray, np.ndarray] | None:
     return lo, hi
 
 
-def _figure(traces: Sequence[Trace], *, title: str, xaxis: dict, yaxis: dict) -> go.Figure:
+def _figure(traces: Sequence[Trace], *, title: str, xaxis: dict, yaxis: dict,
+            meta: dict | None = None, **layout: Any) -> go.Figure:
+    """One figure from its traces, the layout given as a whole (``update_layout`` costs
+    about 10x more than building the layout at once)."""
     data = [
         go.Scatter(
             x=tr.x, y=tr.y, name=tr.name, mode="lines",
@@ -72,8 +75,7 @@ def _figure(traces: Sequence[Trace], *, title: str, xaxis: dict, yaxis: dict) ->
         )
         for tr in traces
     ]
-    fig = go.Figure(data=data)
-    fig.update_layout(
+    layout = dict(
         template="none",
         title=dict(text=title, font=dict(size=13), x=0.02, y=0.97),
         height=PLOT_HEIGHT,
@@ -83,8 +85,11 @@ def _figure(traces: Sequence[Trace], *, title: str, xaxis: dict, yaxis: dict) ->
         xaxis=dict(showgrid=True, zeroline=False, **xaxis),
         yaxis=dict(showgrid=True, zeroline=True, **yaxis),
         uirevision=title,
+        **layout,
     )
-    return fig
+    if meta is not None:
+        layout["meta"] = meta
+    return go.Figure(data=data, layout=layout)
 
 
 def _time_axis(duration: float | None) -> dict:
@@ -101,6 +106,7 @@ def torque_figure(
     baseline: Any | None = None,
     duration: float | None = None,
     buckets: int = DEFAULT_BUCKETS,
+    meta: dict | None = None,
 ) -> go.Figure:
     """Torque of one element [N m] versus time [s].
 
@@ -110,6 +116,7 @@ def torque_figure(
         baseline: pinned Result drawn underneath, or None.
         duration: full simulated time [s]; fixes the time axis so a partial result fills
             in from the left.
+        meta: free data stored in ``layout.meta`` (the explorer puts the generation there).
     """
     signal = f"{element}.torque"
     traces = []
@@ -119,7 +126,7 @@ def torque_figure(
     traces.append(signal_trace(result, signal, name="current", color=CURRENT_COLOR,
                                buckets=buckets))
     return _figure(traces, title=f"{element}: torque [N m]", xaxis=_time_axis(duration),
-                   yaxis={"title": dict(text="T [N m]", standoff=4)})
+                   yaxis={"title": dict(text="T [N m]", standoff=4)}, meta=meta)
 
 
 def acceleration_figure(
@@ -129,6 +136,7 @@ def acceleration_figure(
     baseline: Any | None = None,
     duration: float | None = None,
     buckets: int = DEFAULT_BUCKETS,
+    meta: dict | None = None,
 ) -> go.Figure:
     """Angular acceleration of one body [rad/s^2] versus time [s]."""
     signal = f"{body}.acceleration"
@@ -140,7 +148,7 @@ def acceleration_figure(
                                buckets=buckets))
     return _figure(traces, title=f"{body}: angular acceleration [rad/s²]",
                    xaxis=_time_axis(duration),
-                   yaxis={"title": dict(text="ε [rad/s²]", standoff=4)})
+                   yaxis={"title": dict(text="ε [rad/s²]", standoff=4)}, meta=meta)
 
 
 # --------------------------------------------------------------------------------------
@@ -163,14 +171,33 @@ def hann_spectrum(signal: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray
     return np.fft.rfftfreq(n, dt), amp
 
 
+def fast_length(n: int) -> int:
+    """A fast FFT length >= n (5-smooth): an output of 100001 samples would take 30x longer."""
+    try:
+        from scipy.fft import next_fast_len
+
+        return int(next_fast_len(n, real=True))
+    except ImportError:  # pragma: no cover - scipy is a test dependency
+        return 1 << (n - 1).bit_length()
+
+
 def default_spectrum() -> Callable[[np.ndarray, float], tuple[np.ndarray, np.ndarray]]:
-    """``solver.spectrum`` when it exists, else :func:`hann_spectrum`."""
+    """``solver.spectrum`` (Hann window, mean removed, fast zero-padded length) when it
+    exists, else :func:`hann_spectrum`."""
     try:
         import solver
 
-        return solver.spectrum
+        solver_spectrum = solver.spectrum
     except (ImportError, AttributeError):
         return hann_spectrum
+
+    def spectrum(signal: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+        n = len(signal)
+        if n < 2:
+            return hann_spectrum(signal, dt)
+        return solver_spectrum(signal, dt, detrend="mean", nfft=fast_length(n))
+
+    return spectrum
 
 
 def _output_step(result: Any) -> float:
@@ -205,6 +232,7 @@ def spectrum_figure(
     max_frequency: float | None = None,
     spectrum: Callable | None = None,
     buckets: int = DEFAULT_BUCKETS,
+    meta: dict | None = None,
 ) -> go.Figure:
     """Amplitude spectrum of an element's torque [N m] versus frequency [Hz].
 
@@ -228,28 +256,24 @@ def spectrum_figure(
     if log_amplitude:
         yaxis["type"] = "log"
         yaxis["exponentformat"] = "power"
-    fig = _figure(traces, title=f"{element}: torque spectrum", xaxis=xaxis, yaxis=yaxis)
     top = max_frequency or max((float(tr.x[-1]) for tr in traces if tr.x.size), default=0.0)
-    natural_frequencies = [f for f in natural_frequencies if np.isfinite(f) and 0 < f <= top]
+    marked = [f for f in natural_frequencies if np.isfinite(f) and 0 < f <= top]
     shapes = [
         dict(type="line", xref="x", yref="paper", x0=f, x1=f, y0=0, y1=1,
              line=dict(color=MODE_COLOR, width=1, dash="dot"))
-        for f in natural_frequencies
-        if np.isfinite(f) and f > 0
+        for f in marked
     ]
     annotations = [
         dict(x=f, y=1, xref="x", yref="paper", text=f"f{i + 1}", showarrow=False,
              font=dict(size=9, color=MODE_COLOR), yanchor="bottom")
-        for i, f in enumerate(natural_frequencies)
-        if np.isfinite(f) and f > 0
+        for i, f in enumerate(marked)
     ]
-    fig.update_layout(shapes=shapes, annotations=annotations)
-    return fig
+    return _figure(traces, title=f"{element}: torque spectrum", xaxis=xaxis, yaxis=yaxis,
+                   meta=meta, shapes=shapes, annotations=annotations)
 
 
 def empty_figure(title: str, message: str = "computing…") -> go.Figure:
     """A placeholder figure (before the first result)."""
-    fig = _figure([], title=title, xaxis={}, yaxis={})
-    fig.update_layout(annotations=[dict(text=message, x=0.5, y=0.5, xref="paper",
-                                        yref="paper", showarrow=False)])
-    return fig
+    return _figure([], title=title, xaxis={}, yaxis={},
+                   annotations=[dict(text=message, x=0.5, y=0.5, xref="paper", yref="paper",
+                                     showarrow=False)])

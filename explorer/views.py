@@ -19,8 +19,8 @@ import viser
 
 from . import plots, summary
 
-PLOT_BUCKETS = 600
-"""Pixel buckets per trace: the plot panel is about 560 px wide; <= 1200 points a trace."""
+PLOT_BUCKETS = 500
+"""Pixel buckets per trace: the plot area is about 490 px wide; <= 1000 points a trace."""
 PLOT_ASPECT = 0.5
 """Height / width of each plot in the panel (viser sizes plots as height = width * aspect)."""
 
@@ -56,10 +56,14 @@ class PlotPanel:
     Args:
         gui: ``server.gui``.
         on_selection: called after the user changed what is plotted (re-render).
+        flush: sends queued messages now (``server.flush``); called after the first
+            figure of a new generation so the browser draws it before the others arrive.
     """
 
-    def __init__(self, gui: viser.GuiApi, on_selection: Callable[[], None]) -> None:
+    def __init__(self, gui: viser.GuiApi, on_selection: Callable[[], None],
+                 flush: Callable[[], None] | None = None) -> None:
         self._gui = gui
+        self._flush = flush or (lambda: None)
         self._lock = threading.RLock()
         self.shown = Shown()
         self.element = gui.add_dropdown("torque of", ("—",), hint="element whose torque is plotted")
@@ -96,32 +100,42 @@ class PlotPanel:
             finally:
                 self._quiet -= 1
 
-    def figures(self, shown: Shown | None = None) -> list[go.Figure]:
-        """The three figures for `shown` (default: what is on screen) and the selection."""
-        s = shown or self.shown
+    def _builders(self, s: Shown) -> list[tuple[Any, Callable[[], go.Figure]]]:
+        """(plot handle, figure builder) in the order they are sent: the torque first."""
         if s.result is None:
-            return [plots.empty_figure("torque"), plots.empty_figure("spectrum"),
-                    plots.empty_figure("angular acceleration")]
+            return [(self.torque_plot, lambda: plots.empty_figure("torque")),
+                    (self.acceleration_plot, lambda: plots.empty_figure("angular acceleration")),
+                    (self.spectrum_plot, lambda: plots.empty_figure("spectrum"))]
         duration = s.driveline.simulation.duration
         element, body = self.element.value, self.body.value
-        figs = [
-            plots.torque_figure(s.result, element, baseline=s.baseline, duration=duration,
-                                buckets=PLOT_BUCKETS),
-            plots.spectrum_figure(s.result, element, baseline=s.baseline,
-                                  log_amplitude=bool(self.log_amplitude.value),
-                                  natural_frequencies=s.frequencies, buckets=PLOT_BUCKETS),
-            plots.acceleration_figure(s.result, body, baseline=s.baseline, duration=duration,
-                                      buckets=PLOT_BUCKETS),
-        ]
+        log = bool(self.log_amplitude.value)
         t_end = float(s.result.t[-1]) if len(s.result.t) else 0.0
-        for fig in figs:
-            fig.update_layout(meta={"generation": s.generation, "complete": s.complete,
-                                    "t_end": t_end})
-        return figs
+        meta = {"generation": s.generation, "complete": s.complete, "t_end": t_end}
+        return [
+            (self.torque_plot, lambda: plots.torque_figure(
+                s.result, element, baseline=s.baseline, duration=duration,
+                buckets=PLOT_BUCKETS, meta=meta)),
+            (self.acceleration_plot, lambda: plots.acceleration_figure(
+                s.result, body, baseline=s.baseline, duration=duration,
+                buckets=PLOT_BUCKETS, meta=meta)),
+            (self.spectrum_plot, lambda: plots.spectrum_figure(
+                s.result, element, baseline=s.baseline, log_amplitude=log,
+                natural_frequencies=s.frequencies, buckets=PLOT_BUCKETS, meta=meta)),
+        ]
+
+    def figures(self, shown: Shown | None = None) -> list[go.Figure]:
+        """The figures (torque, spectrum, acceleration) for `shown` (default: what is on
+        screen) and the current selection."""
+        torque, acceleration, spectrum = (build() for _, build in self._builders(shown or self.shown))
+        return [torque, spectrum, acceleration]
 
     def render(self, shown: Shown, publish: Callable[[Callable[[], None]], bool] | None = None,
                ) -> bool:
-        """Build the figures for `shown` and put them on screen.
+        """Build the figures for `shown` and put them on screen, one by one.
+
+        The torque plot is built and sent first (it is what the user watches after a
+        change); the others follow as soon as they are built, each only if `shown` is
+        still current.
 
         Args:
             shown: what to display.
@@ -130,30 +144,33 @@ class PlotPanel:
                 shows unconditionally.
 
         Returns:
-            whether the figures were displayed.
+            whether the first figure was displayed.
         """
+        publish = publish or (lambda show: (show(), True)[1])
         with self._lock:
-            figs = self.figures(shown)
-            table = None
-            if shown.complete and shown.result is not None:
+            new_generation = shown.generation != self.shown.generation
+            for i, (handle, build) in enumerate(self._builders(shown)):
+                if not publish(lambda: None):  # superseded: do not build stale figures
+                    return i > 0
+                fig = build()
+
+                def show(handle=handle, fig=fig, first=i == 0) -> None:
+                    if first:
+                        self.shown = shown
+                    handle.figure = fig
+
+                if not publish(show):
+                    return i > 0
+                if i == 0 and new_generation:
+                    self._flush()
+            if shown.complete and shown.result is not None and getattr(self, "table", None):
                 rows = summary.torque_rows(shown.result, shown.driveline)
                 base = (summary.torque_rows(shown.baseline, shown.driveline)
                         if shown.baseline is not None else None)
-                table = summary.result_markdown(rows, base)
-
-            def show() -> None:
-                self.shown = shown
-                self.torque_plot.figure = figs[0]
-                self.spectrum_plot.figure = figs[1]
-                self.acceleration_plot.figure = figs[2]
-                if table is not None and getattr(self, "table", None) is not None:
-                    label = f"\n\nbaseline: {shown.baseline_label}" if shown.baseline is not None else ""
-                    self.table.content = table + label
-
-            if publish is None:
-                show()
-                return True
-            return publish(show)
+                label = f"\n\nbaseline: {shown.baseline_label}" if shown.baseline is not None else ""
+                text = summary.result_markdown(rows, base) + label
+                publish(lambda: setattr(self.table, "content", text))
+            return True
 
     def update(self, publish: Callable[[Callable[[], None]], bool] | None = None,
                **changes: Any) -> bool:

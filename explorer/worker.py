@@ -75,15 +75,16 @@ class Chunking:
         largest: simulated time of the longest chunk [s].
         target_wall: wall time a chunk should take [s]; chunks after the first are sized
             from the measured speed so a newer request waits at most about this long.
-        publish_interval: least wall time between two partial results [s] (each one
-            rebuilds and sends the plots).
+        publish_interval: least wall time between two partial results [s] after the
+            first one (each one rebuilds and sends the plots, and the browser redraws
+            them: a page busy redrawing answers the next slider move late).
     """
 
     first: float = 0.05
-    first_wall: float = 0.04
+    first_wall: float = 0.02
     largest: float = 0.25
-    target_wall: float = 0.04
-    publish_interval: float = 0.2
+    target_wall: float = 0.015
+    publish_interval: float = 0.5
 
 
 def _duration_of(run: Any, driveline: Any) -> float:
