@@ -104,6 +104,7 @@ class Explorer:
         self._started: dict[int, float] = {}
         self.errors: list[str] = []
         """Every error message shown to the user (for tests)."""
+        self._outcome: dict[int, str] = {}
         self.first_shown: dict[int, float] = {}
         """Generation -> seconds from its post to its first plot sent (for the benchmark)."""
 
@@ -182,7 +183,10 @@ class Explorer:
             self.load_preset(event.target.value)
 
     def _on_parameter(self, path: str, value: float, client: Any) -> None:
-        self.set_parameter(path, value)
+        with self._edit_lock:
+            if path not in self.parameters.controls:  # a widget of the previous preset
+                return
+            self.set_parameter(path, value)
 
     def set_parameter(self, path: str, value: float) -> bool:
         """Change one field (SI) and re-run; a refused value is notified, nothing else changes."""
@@ -270,11 +274,11 @@ class Explorer:
                                 generation=generation, frequencies=freqs):
                 self._mark_first_shown(generation)
                 self.about.content = summary.driveline_markdown(run.driveline, freqs)
-                wall = time.perf_counter() - self._started.get(generation, time.perf_counter())
-                self.status.content = (f"{run.driveline.simulation.duration:g} s simulated in "
-                                       f"{wall:.2f} s")
+                self._outcome[generation] = self._done_text(generation, run, "")
         elif run.tag == "baseline":
             if self.view.update(publish, baseline=result, baseline_label=run.label):
+                self._outcome[generation] = self._done_text(
+                    generation, run, f"baseline ({run.label}) ")
                 with self._edit_lock:
                     if self._baseline_wanted and self._baseline_wanted[1] == run.driveline:
                         self._baseline_wanted = None
@@ -283,15 +287,24 @@ class Explorer:
         if not self.worker.is_current(generation):
             return
         self.notify("Simulation failed", f"{type(error).__name__}: {error}")
-        self.worker.publish_if_current(generation, lambda: setattr(
-            self.status, "content", f"**run failed**, showing the previous result: {error}"))
+        self._outcome[generation] = f"**run failed**, showing the previous result: {error}"
 
     def idle(self, generation: int) -> None:
+        text = self._outcome.pop(generation, None)
+
         def done() -> None:
             self.progress.value = 100.0
             self.progress.animated = False
+            if text is not None:
+                self.status.content = text
         self.worker.publish_if_current(generation, done)
+        for old in [g for g in self._outcome if g < generation]:
+            self._outcome.pop(old, None)
         self._started.pop(generation - 16, None)
+
+    def _done_text(self, generation: int, run: RunSpec, what: str) -> str:
+        wall = time.perf_counter() - self._started.get(generation, time.perf_counter())
+        return f"{what}{run.driveline.simulation.duration:g} s simulated, done after {wall:.2f} s"
 
     def _mark_first_shown(self, generation: int) -> None:
         if generation not in self.first_shown and generation in self._started:

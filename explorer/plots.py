@@ -263,11 +263,14 @@ def spectrum_figure(
              line=dict(color=MODE_COLOR, width=1, dash="dot"))
         for f in marked
     ]
-    annotations = [
-        dict(x=f, y=1, xref="x", yref="paper", text=f"f{i + 1}", showarrow=False,
-             font=dict(size=9, color=MODE_COLOR), yanchor="bottom")
-        for i, f in enumerate(marked)
-    ]
+    annotations = []
+    last = -np.inf
+    for i, f in enumerate(marked):  # label a line only if it is clear of the previous label
+        if f - last >= 0.03 * top:
+            annotations.append(dict(x=f, y=1, xref="x", yref="paper", text=f"f{i + 1}",
+                                    showarrow=False, font=dict(size=9, color=MODE_COLOR),
+                                    yanchor="bottom"))
+            last = f
     return _figure(traces, title=f"{element}: torque spectrum", xaxis=xaxis, yaxis=yaxis,
                    meta=meta, shapes=shapes, annotations=annotations)
 

@@ -321,7 +321,7 @@ def test_app_first_result_and_summary(app):
     assert shown.complete and shown.result is not None and shown.generation == app.worker.generation
     assert "element" in app.view.table.content and "peak" in app.view.table.content
     assert app.progress.value == 100.0
-    assert "simulated in" in app.status.content
+    assert "simulated, done after" in app.status.content
 
 
 def test_app_invalid_value_is_notified_and_kept(app):
@@ -374,3 +374,4 @@ def test_app_pin_and_compare_without_backlash(app):
     assert [g.backlash for g in shown.baseline.driveline.gears] == [0.0, 0.0]
     assert [g.backlash for g in shown.result.driveline.gears] == [0.30e-3, 0.35e-3]
     assert "baseline peak" in app.view.table.content
+    assert app.status.content.startswith("baseline (without backlash) 0.02 s simulated")
