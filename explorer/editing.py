@@ -923,15 +923,20 @@ def _set_torque_kind(draft: Draft, element: str, kind: Any) -> Draft:
     return _done(draft, data, f"{element!r} is now a {kind} torque")
 
 
-def rebase(draft: Draft, d: Driveline) -> Draft:
+def rebase(draft: Draft, d: Driveline, since: Driveline | None = None) -> Draft:
     """The draft following a driveline changed elsewhere (a slider, a preset).
 
-    When `d` has the same elements as the draft's last valid driveline, only the fields
-    that differ between the two are written into the draft, so values being typed (and
-    an invalid draft) survive; otherwise the draft becomes `d`.
+    Args:
+        draft: the draft.
+        d: the driveline as it is now elsewhere.
+        since: what it was before that change (default: the draft's last valid driveline).
+
+    When `d` has the same elements as `since`, only the fields that differ between the two
+    are written into the draft, so values being typed (even invalid ones) survive;
+    otherwise the draft becomes `d`.
     """
-    old = draft.last_valid
-    if draft.valid or old is None:
+    old = since if since is not None else draft.last_valid
+    if old is None:
         return from_driveline(d)
     same = [(type(a), a.name) for a in old.elements()] == [(type(b), b.name) for b in d.elements()]
     if not same:
@@ -941,14 +946,13 @@ def rebase(draft: Draft, d: Driveline) -> Draft:
     for key in ("name", "description"):
         if old_data.get(key) != new_data.get(key):
             data[key] = new_data.get(key)
-    _merge(old_data["simulation"], new_data["simulation"], data["simulation"])
+    _merge(old_data["simulation"], new_data["simulation"], data.setdefault("simulation", {}))
     for section in SECTIONS:
         for o, n in zip(old_data[section], new_data[section]):
-            target = next((t for t in data[section] if t.get("name") == o.get("name")), None)
+            target = next((t for t in data.get(section, []) if t.get("name") == o.get("name")), None)
             if target is not None:
                 _merge(o, n, target)
-    out = make(data, d)
-    return out if out.valid else dataclasses.replace(out, last_valid=d)
+    return make(data, d)
 
 
 def _merge(old: dict, new: dict, target: dict) -> None:
