@@ -28,6 +28,7 @@ import viser
 import solver
 
 from . import export, summary
+from .editor_panel import EditorPanel
 from .panels import ParameterPanel
 from .scene import DrivelineScene
 from .views import PlotPanel
@@ -113,6 +114,7 @@ class Explorer:
         self.scene = DrivelineScene(server.scene)
         self.worker = SolverWorker(solver.Run, self, chunking=self.options.chunking)
         self.load_preset(preset.stem)
+        self.editor = EditorPanel(self, self.editor_folder)
 
     # -- construction --------------------------------------------------------------------
     def _configure(self, server: viser.ViserServer) -> None:
@@ -141,6 +143,8 @@ class Explorer:
         self.compare_button.on_click(lambda ev: self.compare_without_backlash())
         self.clear_button.on_click(lambda ev: self.clear_baseline())
         self.parameters = ParameterPanel(gui, self._on_parameter)
+        self.editor_folder = gui.add_folder("Edit driveline", expand_by_default=False)
+        """Filled by :class:`~explorer.editor_panel.EditorPanel` once a driveline is loaded."""
         with gui.add_folder("Export", expand_by_default=False):
             for label, kind in (("Results as CSV", "csv"), ("Results as NPZ", "npz"),
                                 ("Plots as HTML", "html")):
@@ -177,6 +181,30 @@ class Explorer:
             self.scene.show(base)
             self._post()
             return True
+
+    def set_driveline(self, driveline: Any) -> None:
+        """Show and run `driveline` (built in the editor or loaded from a file).
+
+        It becomes the base of the parameter sliders. When its elements are those of the
+        current driveline, the plots and a pinned baseline stay until the new result
+        arrives; otherwise the plot selection is reset and the baseline cleared, as for a
+        preset. The 3D scene is redrawn either way.
+        """
+        with self._edit_lock:
+            old = self.driveline
+            self.base, self.changes, self.driveline = driveline, {}, driveline
+            same = old is not None and ([(type(e), e.name) for e in old.elements()]
+                                        == [(type(e), e.name) for e in driveline.elements()])
+            self.about.content = summary.driveline_markdown(driveline,
+                                                            self._frequencies.get(driveline))
+            if not same:
+                self._baseline_wanted = None
+                self.view.select_driveline(driveline)
+                self.view.update(driveline=driveline, result=None, baseline=None, complete=False,
+                                 frequencies=self._frequencies.get(driveline, ()))
+            self.parameters.show(driveline)
+            self.scene.show(driveline)
+            self._post()
 
     def _on_preset(self, event: viser.GuiEvent) -> None:
         if event.target.value != self.preset_name:
