@@ -80,6 +80,28 @@ def test_invalid_value_shows_notification_and_app_keeps_working(page: Page, expl
     assert not page.errors  # type: ignore[attr-defined]
 
 
+def test_second_tab_shares_the_session_and_gets_notifications(page: Page, browser,
+                                                              explorer) -> None:
+    from conftest import VIEWPORT
+    from pageutil import wait_plots
+
+    ctx = browser.new_context(viewport=VIEWPORT)
+    try:
+        other = ctx.new_page()
+        other.goto(page.url)
+        expect(other.get_by_text("Connected", exact=True)).to_be_visible(timeout=20_000)
+        wait_plots(other)
+        gen = explorer.view.shown.generation
+        wait_plot(other, "torque [N m]", f"p => p.generation >= {gen}")
+        expect(input_of(other, explorer.parameters.handles["simulation.duration"])).to_have_value("2")
+        explorer.set_parameter("mesh2.stiffness_variation", 1.5)  # refused by the model
+        for pg in (page, other):
+            expect(pg.get_by_text("<= 0.99").first).to_be_visible(timeout=10_000)
+        explorer.set_parameter("mesh2.stiffness_variation", 0.1)
+    finally:
+        ctx.close()
+
+
 def test_preset_dropdown_switches_drivelines(page: Page, explorer) -> None:
     select = input_of(page, explorer.preset_select)
     select.click()
