@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 import threading
+import time
 from dataclasses import dataclass, field
 from typing import Any, Callable, Sequence
 
@@ -21,6 +22,9 @@ from . import plots, summary
 
 PLOT_BUCKETS = 500
 """Pixel buckets per trace: the plot area is about 490 px wide; <= 1000 points a trace."""
+SPECTRUM_INTERVAL = 2.0
+"""Least wall time between two spectrum updates of a run in progress [s] (the FFT of a
+growing signal is the costliest figure; the first and the final result always update it)."""
 PLOT_ASPECT = 0.5
 """Height / width of each plot in the panel (viser sizes plots as height = width * aspect)."""
 
@@ -76,6 +80,7 @@ class PlotPanel:
         self.acceleration_plot = gui.add_plotly(plots.empty_figure("angular acceleration"),
                                                 aspect=PLOT_ASPECT)
         self._quiet = 0
+        self._spectrum_sent = 0.0
         for h in (self.element, self.body, self.log_amplitude):
             h.on_update(lambda _ev: None if self._quiet else on_selection())
 
@@ -135,7 +140,8 @@ class PlotPanel:
 
         The torque plot is built and sent first (it is what the user watches after a
         change); the others follow as soon as they are built, each only if `shown` is
-        still current.
+        still current. While a run is in progress the spectrum is refreshed at most every
+        :data:`SPECTRUM_INTERVAL` (always for a new generation and for the final result).
 
         Args:
             shown: what to display.
@@ -146,12 +152,19 @@ class PlotPanel:
         Returns:
             whether the first figure was displayed.
         """
+        publish_all = publish is None  # a user action (selection, baseline): redraw everything
         publish = publish or (lambda show: (show(), True)[1])
         with self._lock:
             new_generation = shown.generation != self.shown.generation
+            now = time.monotonic()
             for i, (handle, build) in enumerate(self._builders(shown)):
                 if not publish(lambda: None):  # superseded: do not build stale figures
                     return i > 0
+                if handle is self.spectrum_plot and shown.result is not None:
+                    if not (new_generation or shown.complete or publish_all
+                            or now - self._spectrum_sent >= SPECTRUM_INTERVAL):
+                        continue
+                    self._spectrum_sent = now
                 fig = build()
 
                 def show(handle=handle, fig=fig, first=i == 0) -> None:
