@@ -326,9 +326,10 @@ class Explorer:
             if text is not None:
                 self.status.content = text
         self.worker.publish_if_current(generation, done)
-        for old in [g for g in self._outcome if g < generation]:
+        for old in [g for g in list(self._outcome) if g < generation]:
             self._outcome.pop(old, None)
-        self._started.pop(generation - 16, None)
+        for old in [g for g in list(self._started) if g < generation - 16]:
+            self._started.pop(old, None)
 
     def _done_text(self, generation: int, run: RunSpec, what: str) -> str:
         wall = time.perf_counter() - self._started.get(generation, time.perf_counter())
