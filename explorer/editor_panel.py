@@ -90,9 +90,9 @@ def status_markdown(draft: E.Draft) -> str:
                   (len(d.gears), "gear", "gears"), (len(d.joints), "joint", "joints"),
                   (len(d.torques), "torque", "torques")]
         parts = [f"{n} {one if n == 1 else many}" for n, one, many in counts if n]
-        return f"✅ **{d.name}** is valid and running: " + ", ".join(parts)
+        return f"**{_md(d.name)}** is valid and running: " + ", ".join(parts)
     kept = " The last valid driveline keeps running." if draft.last_valid is not None else ""
-    return f"⚠️ **Not valid yet:** {_md(str(draft.error))}.{kept}"
+    return f"**Not valid yet:** {_md(str(draft.error))}.{kept}"
 
 
 def _md(text: str) -> str:
@@ -160,7 +160,7 @@ class EditorPanel:
                 self.new_name = gui.add_text("name", "", hint="name of the new element "
                                                                "(empty: automatic)")
                 self.add_button = gui.add_button("Add", icon=viser.Icon.PLUS)
-            with gui.add_folder("Element", expand_by_default=True):
+            with gui.add_folder("Element", expand_by_default=True) as element_folder:
                 self.element = gui.add_dropdown("element", (TOP,), hint="element to edit")
                 self.remove_button = gui.add_button(
                     "Remove element", icon=viser.Icon.TRASH, color="red",
@@ -169,7 +169,7 @@ class EditorPanel:
                     "Duplicate branch", icon=viser.Icon.COPY,
                     hint="copy this edge and everything beyond it (e.g. a second side shaft)")
                 self.error_line = gui.add_markdown("")
-                self._element_folder = gui.add_folder("fields", expand_by_default=True)
+            self._element_folder = element_folder
         self.new_button.on_click(lambda ev: self._act(self._new_empty))
         self.undo_button.on_click(lambda ev: self._act(lambda: self._move(-1)))
         self.redo_button.on_click(lambda ev: self._act(lambda: self._move(+1)))
@@ -193,7 +193,7 @@ class EditorPanel:
             try:
                 action()
             except DrivelineError as exc:
-                self.note.content = f"⛔ {_md(str(exc))}"
+                self.note.content = f"**⚠ {_md(str(exc))}**"
                 self.app.notify("Cannot do that", str(exc))
 
     def sync(self) -> bool:
@@ -325,7 +325,7 @@ class EditorPanel:
         text = solver.dumps(driveline)
         stem = re.sub(r"[^A-Za-z0-9_.-]+", "_", driveline.name).strip("_") or "driveline"
         target = client if client is not None else self.app.server
-        target.send_file_download(f"{stem}.toml", text.encode("utf-8"))
+        target.send_file_download(f"{stem}.toml", text.encode("utf-8"), save_immediately=True)
         if not d.valid:
             self.app.notify("Saved the last valid driveline",
                             f"the draft is not valid ({d.error})", color="yellow")
@@ -357,7 +357,7 @@ class EditorPanel:
             try:
                 new = E.set_field(self.draft, element, key, value)
             except DrivelineError as exc:
-                self.note.content = f"⛔ {_md(str(exc))}"
+                self.note.content = f"**⚠ {_md(str(exc))}**"
                 self.app.notify("Cannot do that", str(exc))
                 return
             merge = self._typing == (element, key) and self.history.can_undo
@@ -376,7 +376,7 @@ class EditorPanel:
         try:
             new = E.rename(self.draft, old, new_name)
         except DrivelineError as exc:
-            self.note.content = f"⛔ {_md(str(exc))}"
+            self.note.content = f"**⚠ {_md(str(exc))}**"
             self.app.notify("Cannot rename", str(exc))
             return
         self._typing = None
@@ -515,14 +515,14 @@ class EditorPanel:
         if loc is not None and loc[0] == self.selected and loc[1] in self.field_errors:
             at_field = loc[1]
         for key, (line, hint) in self.field_errors.items():
-            text = (f"⚠️ **{_md(str(d.error.detail))}**" if key == at_field and d.error is not None
+            text = (f"**⚠ {_md(str(d.error.detail))}**" if key == at_field and d.error is not None
                     else (f"<sub>{_md(hint)}</sub>" if hint and key not in ("crank",) else ""))
             if line.content != text:
                 line.content = text
         if d.error is None:
             self.error_line.content = ""
         elif at_field is None:
-            self.error_line.content = f"⚠️ {_md(str(d.error))}"
+            self.error_line.content = f"**⚠ {_md(str(d.error))}**"
         else:
             self.error_line.content = ""
 
