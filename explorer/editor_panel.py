@@ -17,7 +17,7 @@ driveline (:func:`explorer.editing.rebase`, which keeps values being typed).
 
 Typed text is applied at once (the error line updates with every key), but the
 notification and the new run wait until typing pauses (:data:`SETTLE_SECONDS`), and
-consecutive changes of one field are one undo step.
+the changes of one field until that pause are one undo step.
 
 The panel is shared by every browser tab, like the rest of the explorer.
 """
@@ -205,6 +205,7 @@ class EditorPanel:
                 return False
             draft = E.rebase(self.draft, current, since=self._sent)
             self._sent = current
+            self._typing = None  # a change from elsewhere is an undo step of its own
             self._push(draft, run=False)
             if self._timer is None and draft.valid and draft.driveline != current:
                 self._run()
@@ -394,6 +395,7 @@ class EditorPanel:
     def _settled(self) -> None:
         with self._lock:
             self._timer = None
+            self._typing = None  # the next key starts a new undo step
             self._rename_now()
             self._run()
 
@@ -401,6 +403,7 @@ class EditorPanel:
         if self._timer is not None:
             self._timer.cancel()
             self._timer = None
+            self._typing = None
             self._rename_now()
             if run:
                 self._run()

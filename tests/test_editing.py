@@ -476,3 +476,47 @@ def test_random_edit_sequences_leave_a_valid_model_or_a_clear_error(data):
         if not new.valid:  # the last valid driveline stays available
             assert new.last_valid is h.present.last_valid
         h = h.push(new)
+
+
+# -- the panel on a real server, without a browser ------------------------------------------------
+
+def _click(handle) -> None:
+    event = type("Event", (), {"client": None, "client_id": None, "target": handle})()
+    for cb in list(handle._impl.update_cb):
+        cb(event)
+
+
+def test_panel_drives_the_app_and_follows_sliders_and_presets():
+    from explorer.cli import start
+
+    app = start(ASSETS / "two_disk_shaft.toml", port=0, envmap=False, wait=120)
+    try:
+        ed = app.editor
+        _click(ed.new_button)
+        assert not ed.draft.valid and app.driveline.name == "two_disk_shaft"
+        ed.kind.value = "body"
+        _click(ed.add_button)
+        ed.kind.value = "shaft"
+        _click(ed.add_button)
+        assert app.driveline == ed.draft.driveline and len(app.driveline.shafts) == 1
+        ed.element.value = "shaft1 (shaft)"
+        ed.field_handles["length"].value = "-1"  # refused: kept, shown under the field
+        assert r"got -1.0, must be \> 0 \[m\]" in ed.field_errors["length"][0].content
+        assert app.driveline.element("shaft1").length == 0.5
+        app.set_parameter("shaft1.diameter", 0.06)  # a slider moves meanwhile
+        ed.field_handles["length"].value = "0.8"
+        ed.settle()
+        assert app.driveline.element("shaft1").length == 0.8
+        assert app.driveline.element("shaft1").diameter == 0.06  # the slider's change kept
+        ed.field_handles["length"].value = "0.9"  # keys typed into one field...
+        ed.field_handles["length"].value = "0.75"
+        ed.settle()
+        assert app.driveline.element("shaft1").length == 0.75
+        _click(ed.undo_button)  # ... are one undo step
+        assert ed.draft.text("shaft1", "length") == "0.8"
+        assert app.driveline.element("shaft1").length == 0.8
+        app.preset_select.value = "chain5"
+        assert ed.draft.driveline == app.driveline and app.driveline.name == "chain5"
+    finally:
+        app.stop()
+        app.server.stop()
