@@ -116,17 +116,25 @@ class PlotPanel:
         log = bool(self.log_amplitude.value)
         t_end = float(s.result.t[-1]) if len(s.result.t) else 0.0
         meta = {"generation": s.generation, "complete": s.complete, "t_end": t_end}
-        return [
-            (self.torque_plot, lambda: plots.torque_figure(
+        # a driveline under construction may have no torque element or no moving body yet
+        if f"{element}.torque" in s.result:
+            torque = lambda: plots.torque_figure(  # noqa: E731
                 s.result, element, baseline=s.baseline, duration=duration,
-                buckets=PLOT_BUCKETS, meta=meta)),
-            (self.acceleration_plot, lambda: plots.acceleration_figure(
-                s.result, body, baseline=s.baseline, duration=duration,
-                buckets=PLOT_BUCKETS, meta=meta)),
-            (self.spectrum_plot, lambda: plots.spectrum_figure(
+                buckets=PLOT_BUCKETS, meta=meta)
+            spectrum = lambda: plots.spectrum_figure(  # noqa: E731
                 s.result, element, baseline=s.baseline, log_amplitude=log,
-                natural_frequencies=s.frequencies, buckets=PLOT_BUCKETS, meta=meta)),
-        ]
+                natural_frequencies=s.frequencies, buckets=PLOT_BUCKETS, meta=meta)
+        else:
+            torque = lambda: plots.empty_figure("torque", "no shaft or spring yet")  # noqa: E731
+            spectrum = lambda: plots.empty_figure("spectrum", "no shaft or spring yet")  # noqa: E731
+        if f"{body}.acceleration" in s.result:
+            acceleration = lambda: plots.acceleration_figure(  # noqa: E731
+                s.result, body, baseline=s.baseline, duration=duration,
+                buckets=PLOT_BUCKETS, meta=meta)
+        else:
+            acceleration = lambda: plots.empty_figure("angular acceleration", "no moving body")  # noqa: E731
+        return [(self.torque_plot, torque), (self.acceleration_plot, acceleration),
+                (self.spectrum_plot, spectrum)]
 
     def figures(self, shown: Shown | None = None) -> list[go.Figure]:
         """The figures (torque, spectrum, acceleration) for `shown` (default: what is on

@@ -268,3 +268,25 @@ def test_exports_fallbacks_csv_npz_html():
     page = data.decode()
     assert name == "loco_plots.html" and page.count("Plotly.newPlot") == 2
     assert "<script" in page and len(data) > 1_000_000, "plotly.js inlined: works offline"
+
+
+def test_driveline_without_torque_element_gets_placeholder_figures():
+    # a driveline under construction in the editor: one body, no shaft or spring yet
+    import viser
+
+    import solver
+    from explorer.views import PlotPanel, Shown
+
+    d = solver.loads('name = "one"\n[[bodies]]\nname = "b"\ninertia = 1.0\n')
+    r = solver.simulate(d, duration=0.01)
+    server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
+    try:
+        panel = PlotPanel(server.gui, lambda: None)
+        panel.select_driveline(d)
+        torque, spectrum, acceleration = panel.figures(
+            Shown(driveline=d, result=r, generation=1, complete=True))
+        assert torque.layout.annotations[0].text == "no shaft or spring yet"
+        assert spectrum.layout.annotations[0].text == "no shaft or spring yet"
+        assert "b: angular acceleration" in acceleration.layout.title.text
+    finally:
+        server.stop()
