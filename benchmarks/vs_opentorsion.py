@@ -138,7 +138,7 @@ def run(quick: bool = False) -> list[Row]:
 
     d = solver.load(ASSETS / f"{CASE}.toml")
     window = 0.004 if quick else 0.05
-    ladder = [1, 2, 4] if quick else [1, 2, 4, 8, 16, 32, 64, 128, 256]
+    ladder = [1, 2, 4, 8] if quick else [1, 2, 4, 8, 16, 32, 64, 128, 256]
     time_cap = 2.0 if quick else 30.0  # stop refining once one opentorsion run takes this long
     repeats = 1 if quick else 3
     rows: list[Row] = []
@@ -185,7 +185,7 @@ def run(quick: bool = False) -> list[Row]:
     w_l2, w_pk, _ = accuracy({n: r[n] for n in names}, ref, names)
     log(f"[vs_opentorsion] wave standard: {fmt_s(t_wave)}, L2 {w_l2:.2e}, peak {w_pk:.2e}")
     hit, txt, last = None, [], None
-    for N in ladder:
+    for N in (ladder[:2] if quick else ladder):
         def ot_run(N=N):
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
