@@ -233,28 +233,69 @@ class Assembly:
 
     def packed(self) -> tuple:
         """The model arrays in the packed layout of :mod:`solver.kernel` (column constants
-        there): bf, bi, sf, si, ef, ei, tf, ti, tab, harm, btq, cl, cb_idx, ce_idx."""
+        there): bf, bi, sf, si, ef, ei, tf, ti, tab, harm, btq, cl, cb_idx, ce_idx.
+
+        Linear clusters' inverse Jacobians take sum(m_c^2) floats at cl[:, C_INV_OFF]
+        (filled by kernel.prepare_linear)."""
         nb, ns = len(self.inertia), len(self.sh_z)
         bf = np.column_stack([self.inertia, self.damping, self.zsum, self.etaz,
                               self.crank[:, 0], self.crank[:, 1], self.crank[:, 2],
                               self.crank[:, 3]]).reshape(nb, 8)
         bi = np.column_stack([self.fixed.astype(np.int64), self.local_idx,
                               self.body_tq_ptr[:-1], self.body_tq_ptr[1:]]).reshape(nb, 4)
-        sf = np.column_stack([self.sh_z, self.sh_eta, self.sh_delay,
-                              self.sh_lagrange]).reshape(ns, 7)
+        # fixed read positions behind the newest sample: mid-span (n - delay/2, statistics
+        # and output) and n + 1 - delay (linear interpolation of delays below 2 steps), as
+        # (k, mu): the value at index n - k + mu
+        mid = 0.5 * self.sh_delay
+        mid_k = np.ceil(mid)
+        lin_k = np.ceil(self.sh_delay)
+        sf = np.column_stack([self.sh_z, self.sh_eta, self.sh_delay, self.sh_lagrange,
+                              mid_k - mid, lin_k - self.sh_delay]).reshape(ns, 9)
         si = np.column_stack([self.sh_left, self.sh_right, self.sh_buf_off, self.sh_buf_len,
-                              self.sh_base]).reshape(ns, 5).astype(np.int64)
+                              self.sh_base, mid_k, lin_k - 1]).reshape(ns, 7).astype(np.int64)
         ne, nt = len(self.el_code), len(self.tq_code)
         ei = np.column_stack([self.el_code, self.el_a, self.el_b]).reshape(ne, 3).astype(np.int64)
+        # engine harmonics whose orders are multiples k * base of one base order (k <= 64)
+        # also as a dense list k = 1..kmax (order, amplitude), summed by recurrence
+        tf = self.tq_par.copy()
+        dense_off = np.zeros(nt, np.int64)
+        dense_n = np.zeros(nt, np.int64)
+        dense: list[tuple[float, float]] = []
+        for k in range(nt):
+            h0, hn = self.tq_harm_off[k], self.tq_harm_n[k]
+            if self.tq_code[k] != TQ_ENGINE or hn == 0:
+                continue
+            orders, amps = self.harm_q[h0:h0 + hn], self.harm_a[h0:h0 + hn]
+            base = float(orders.min())
+            if not base > 0:
+                continue
+            mult = orders / base
+            kint = np.round(mult).astype(np.int64)
+            if np.any(np.abs(mult - kint) > 1e-12 * mult) or kint.max() > 64:
+                continue
+            amp = np.zeros(kint.max())
+            np.add.at(amp, kint - 1, amps)
+            dense_off[k] = len(self.harm_q) + len(dense)
+            dense_n[k] = len(amp)
+            dense.extend(((q + 1) * base, a) for q, a in enumerate(amp))
+            tf[k, 2] = base
         ti = np.column_stack([self.tq_code, self.tq_body, self.tq_tab_off, self.tq_tab_n,
-                              self.tq_harm_off, self.tq_harm_n]).reshape(nt, 6).astype(np.int64)
+                              self.tq_harm_off, self.tq_harm_n, dense_off,
+                              dense_n]).reshape(nt, 8).astype(np.int64)
         tab = np.column_stack([self.tab_t, self.tab_v]).reshape(-1, 2)
         harm = np.column_stack([self.harm_q, self.harm_a]).reshape(-1, 2)
+        if dense:
+            harm = np.vstack([harm, np.array(dense, float)])
         ncl = len(self.cl_linear)
+        m = np.diff(self.cl_body_ptr)
+        inv_off = np.concatenate([[0], np.cumsum(m * m)[:-1]]) if ncl else m
+        n_el = np.diff(self.cl_el_ptr)
+        simple = (self.cl_linear == 1) & (m == 1) & (n_el == 0)
         cl = np.column_stack([self.cl_body_ptr[:-1], self.cl_body_ptr[1:], self.cl_el_ptr[:-1],
-                              self.cl_el_ptr[1:], self.cl_linear]).reshape(ncl, 5).astype(np.int64)
+                              self.cl_el_ptr[1:], self.cl_linear, inv_off,
+                              simple]).reshape(ncl, 7).astype(np.int64)
         c = np.ascontiguousarray
-        return (c(bf), c(bi), c(sf), c(si), c(self.el_par), c(ei), c(self.tq_par), c(ti),
+        return (c(bf), c(bi), c(sf), c(si), c(self.el_par), c(ei), c(tf), c(ti),
                 c(tab), c(harm), c(self.body_tq_idx), c(cl), c(self.cl_body_idx),
                 c(self.cl_el_idx))
 

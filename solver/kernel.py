@@ -44,16 +44,20 @@ S_THETA, S_OMEGA, S_ACC, S_RLAST, S_MLAST = range(5)
 # scr: body scratch
 W_NEW, W_ZW2, W_ETAF, W_RNEW, W_MNEW, W_OLD = range(6)
 # sf: shaft floats; si: shaft ints; ss: shaft state
-SH_Z, SH_ETA, SH_DELAY, SH_C0, SH_C1, SH_C2, SH_C3 = range(7)
-SH_LEFT, SH_RIGHT, SH_OFF, SH_LEN, SH_BASE = range(5)
+SH_Z, SH_ETA, SH_DELAY, SH_C0, SH_C1, SH_C2, SH_C3, SH_MID_MU, SH_LIN_MU = range(9)
+SH_LEFT, SH_RIGHT, SH_OFF, SH_LEN, SH_BASE, SH_MID_K, SH_LIN_K = range(7)
 SS_WIN_L, SS_WIN_R, SS_U_INT, SS_V_INT, SS_VIN_NEW, SS_UIN_NEW = range(6)
 # ei: element ints; escr: element scratch
 E_CODE, E_A, E_B = range(3)
 X_F, X_FE, X_CT, X_V, X_DV, X_PD, X_DV_PREV, X_PD_PREV, X_CT_PREV = range(9)
 # ti: torque ints
-T_CODE, T_BODY, T_TAB_OFF, T_TAB_N, T_HARM_OFF, T_HARM_N = range(6)
+T_CODE, T_BODY, T_TAB_OFF, T_TAB_N, T_HARM_OFF, T_HARM_N, T_DENSE_OFF, T_DENSE_N = range(8)
+# tf column of an engine torque holding the base order of its dense harmonics
+TF_BASE_ORDER = 2
+# tqs: per-step time-only torque factors (table value or profile; ripple)
+Q_TAB, Q_RIPPLE = range(2)
 # cl: cluster ints
-C_B0, C_B1, C_E0, C_E1, C_LINEAR = range(5)
+C_B0, C_B1, C_E0, C_E1, C_LINEAR, C_INV_OFF, C_SIMPLE = range(7)
 # stats columns
 ST_SUM, ST_SQ, ST_MAX, ST_MIN, ST_LO, ST_HI = range(6)
 # gear counters (gc): impacts, gap steps
@@ -66,14 +70,32 @@ EL_GEAR_CODE = 3
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _read(buf, off, blen, pos):
-    """Delay-line value at fractional step index pos (linear interpolation)."""
-    i0 = math.floor(pos)
-    mu = pos - i0
-    x0 = buf[off + (i0 % blen)]
+def _back(h, a, bl):
+    """Ring slot of step n - a when step n is in slot h (0 <= a < bl): no modulo."""
+    p = h - a
+    if p < 0:
+        p += bl
+    return p
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _next(p, bl):
+    """The ring slot after p."""
+    p += 1
+    if p == bl:
+        p = 0
+    return p
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _read_back(buf, off, bl, h, k, mu):
+    """Delay-line value k - mu steps before the step in slot h (linear interpolation):
+    the value at fractional index i0 + mu, i0 = n - k."""
+    p0 = _back(h, k, bl)
+    x0 = buf[off + p0]
     if mu == 0.0:
         return x0
-    return (1.0 - mu) * x0 + mu * buf[off + ((i0 + 1) % blen)]
+    return (1.0 - mu) * x0 + mu * buf[off + _next(p0, bl)]
 
 
 @njit(cache=True, inline="always", error_model="numpy")
@@ -98,7 +120,21 @@ def _table(tab, off, n, t, default):
     return tab[lo, 1] + w * (tab[hi, 1] - tab[lo, 1])
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always", error_model="numpy")
+def crank_inertia(bf, i, th):
+    """I_rec [kg m^2] of body i's slider-crank at angle th (0 without a crank)."""
+    if bf[i, B_HAS_CRANK] == 0.0:
+        return 0.0
+    lam = bf[i, B_CRANK_LAM]
+    phi = th + bf[i, B_CRANK_PHASE]
+    s = math.sin(phi)
+    c = math.cos(phi)
+    q = math.sqrt(1.0 - lam * lam * s * s)
+    f = s + lam * s * c / q
+    return bf[i, B_CRANK_MR2] * f * f
+
+
+@njit(cache=True, inline="always", error_model="numpy")
 def crank_terms(bf, i, th):
     """(I_rec, I_rec') [kg m^2, kg m^2/rad] of body i's slider-crank at angle th."""
     if bf[i, B_HAS_CRANK] == 0.0:
@@ -110,13 +146,29 @@ def crank_terms(bf, i, th):
     c = math.cos(phi)
     q = math.sqrt(1.0 - lam * lam * s * s)
     f = s + lam * s * c / q
-    df = c + lam * (math.cos(2.0 * phi) / q + lam * lam * s * s * c * c / (q * q * q))
+    # cos(2 phi) = c^2 - s^2 (one cosine fewer)
+    df = c + lam * ((c * c - s * s) / q + lam * lam * s * s * c * c / (q * q * q))
     return mr2 * f * f, 2.0 * mr2 * f * df
 
 
-@njit(cache=True)
-def body_torque(i, t, th, w, h, bi, tf, ti, tab, harm, btq):
-    """External torque on body i [N m] and its derivative with respect to the new speed."""
+@njit(cache=True, inline="always", error_model="numpy")
+def torque_time(t, tf, ti, tab, tqs):
+    """The time-only factors of every external torque at t, into tqs (once per step)."""
+    for k in range(ti.shape[0]):
+        code = ti[k, T_CODE]
+        if code == 1:  # table
+            tqs[k, Q_TAB] = _table(tab, ti[k, T_TAB_OFF], ti[k, T_TAB_N], t, 0.0)
+        elif code >= 3:  # motor, engine: profile
+            tqs[k, Q_TAB] = _table(tab, ti[k, T_TAB_OFF], ti[k, T_TAB_N], t, 1.0)
+            if code == 3:
+                tqs[k, Q_RIPPLE] = 1.0 + tf[k, 2] * math.sin(2.0 * math.pi * tf[k, 3] * t)
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def body_torque(i, th, w, h, bi, tf, ti, tqs, harm, btq):
+    """External torque on body i [N m] and its derivative with respect to the new speed.
+
+    tqs: the time-only factors at the step's time (torque_time)."""
     m = 0.0
     dm = 0.0
     for p in range(bi[i, B_TQ_START], bi[i, B_TQ_END]):
@@ -125,7 +177,7 @@ def body_torque(i, t, th, w, h, bi, tf, ti, tab, harm, btq):
         if code == 0:  # constant
             m += tf[k, 0]
         elif code == 1:  # table
-            m += _table(tab, ti[k, T_TAB_OFF], ti[k, T_TAB_N], t, 0.0)
+            m += tqs[k, Q_TAB]
         elif code == 2:  # drag
             c0 = tf[k, 0]
             c2 = tf[k, 1]
@@ -134,10 +186,10 @@ def body_torque(i, t, th, w, h, bi, tf, ti, tab, harm, btq):
             m -= c0 * th_ + c2 * w * abs(w)
             dm -= c0 * (1.0 - th_ * th_) / vs + 2.0 * c2 * abs(w)
         elif code == 3:  # motor
-            f = _table(tab, ti[k, T_TAB_OFF], ti[k, T_TAB_N], t, 1.0)
+            f = tqs[k, Q_TAB]
             tq = tf[k, 0]
             wb = tf[k, 1]
-            rip = 1.0 + tf[k, 2] * math.sin(2.0 * math.pi * tf[k, 3] * t)
+            rip = tqs[k, Q_RIPPLE]
             aw = abs(w)
             if aw <= wb:
                 m += f * tq * rip
@@ -145,16 +197,34 @@ def body_torque(i, t, th, w, h, bi, tf, ti, tab, harm, btq):
                 m += f * tq * wb / aw * rip
                 dm -= f * tq * wb / (aw * w) * rip
         else:  # engine: gas torque as a harmonic series in crank angle
-            f = _table(tab, ti[k, T_TAB_OFF], ti[k, T_TAB_N], t, 1.0)
+            f = tqs[k, Q_TAB]
             mean = tf[k, 0]
             phase = tf[k, 1]
             s = 1.0
             ds = 0.0
-            h0 = ti[k, T_HARM_OFF]
-            for q in range(h0, h0 + ti[k, T_HARM_N]):
-                arg = harm[q, 0] * (th - phase)
-                s += harm[q, 1] * math.sin(arg)
-                ds += harm[q, 1] * harm[q, 0] * math.cos(arg)
+            nd = ti[k, T_DENSE_N]
+            if nd > 0:
+                # orders k * base, k = 1..nd (amplitude 0 where absent): sin and cos of the
+                # multiples by the angle-addition recurrence, two transcendental calls in all
+                base = tf[k, TF_BASE_ORDER]
+                x = base * (th - phase)
+                s1 = math.sin(x)
+                c1 = math.cos(x)
+                sk = s1
+                ck = c1
+                d0 = ti[k, T_DENSE_OFF]
+                for q in range(d0, d0 + nd):
+                    s += harm[q, 1] * sk
+                    ds += harm[q, 1] * harm[q, 0] * ck
+                    sn = sk * c1 + ck * s1
+                    ck = ck * c1 - sk * s1
+                    sk = sn
+            else:
+                h0 = ti[k, T_HARM_OFF]
+                for q in range(h0, h0 + ti[k, T_HARM_N]):
+                    arg = harm[q, 0] * (th - phase)
+                    s += harm[q, 1] * math.sin(arg)
+                    ds += harm[q, 1] * harm[q, 0] * math.cos(arg)
             m += f * mean * s
             dm += f * mean * ds * 0.5 * h  # d theta+ / d omega+ = h/2
     return m, dm
@@ -288,7 +358,7 @@ def _solve_inplace(jac, rhs, m):
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _eval_cluster(c, t1, h, bs, scr, resid, jac, escr, bf, bi, ef, ei, tf, ti, tab, harm,
+def _eval_cluster(c, h, bs, scr, resid, jac, escr, bf, bi, ef, ei, tf, ti, tqs, harm,
                   btq, cl, cb_idx, ce_idx):
     """Residual and Jacobian of cluster c at the trial speeds scr[:, W_NEW].
 
@@ -304,9 +374,9 @@ def _eval_cluster(c, t1, h, bs, scr, resid, jac, escr, bf, bi, ef, ei, tf, ti, t
         w1 = scr[i, W_NEW]
         th0 = bs[i, S_THETA]
         th1 = th0 + 0.5 * h * (w0 + w1)
-        irec_b, _ = crank_terms(bf, i, 0.5 * (th0 + th1))
+        irec_b = crank_inertia(bf, i, 0.5 * (th0 + th1))
         _, direc1 = crank_terms(bf, i, th1)
-        mt, dmt = body_torque(i, t1, th1, w1, h, bi, tf, ti, tab, harm, btq)
+        mt, dmt = body_torque(i, th1, w1, h, bi, tf, ti, tqs, harm, btq)
         r1 = (mt - bf[i, B_DAMPING] * w1 - 0.5 * direc1 * w1 * w1 - bf[i, B_ZSUM] * w1
               + scr[i, W_ZW2])
         dr1 = dmt - bf[i, B_DAMPING] - direc1 * w1 - bf[i, B_ZSUM]
@@ -349,6 +419,99 @@ def _eval_cluster(c, t1, h, bs, scr, resid, jac, escr, bf, bi, ef, ei, tf, ti, t
 
 
 @njit(cache=True, inline="always", error_model="numpy")
+def _finish_linear(c, h, bs, scr, escr, bf, bi, ef, ei, cl, cb_idx, ce_idx):
+    """R(t1) of a linear cluster's bodies and its element forces at the solved speeds.
+
+    Only the external torque M(t1) of the evaluation before is reused: in a linear cluster
+    it does not depend on the speeds (constant or table torques)."""
+    b0 = cl[c, C_B0]
+    for p in range(cl[c, C_B1] - b0):
+        i = cb_idx[b0 + p]
+        w1 = scr[i, W_NEW]
+        scr[i, W_RNEW] = (scr[i, W_MNEW] - bf[i, B_DAMPING] * w1 - bf[i, B_ZSUM] * w1
+                          + scr[i, W_ZW2])
+    for p in range(cl[c, C_E0], cl[c, C_E1]):
+        k = ce_idx[p]
+        ia = ei[k, E_A]
+        ib = ei[k, E_B]
+        wa = scr[ia, W_NEW]
+        wb = scr[ib, W_NEW]
+        tha = bs[ia, S_THETA] + 0.5 * h * (bs[ia, S_OMEGA] + wa)
+        thb = bs[ib, S_THETA] + 0.5 * h * (bs[ib, S_OMEGA] + wb)
+        f, fe, _, _, ga, gb, ve, dve, ct = element_force(ei[k, E_CODE], ef, k, tha, thb, wa, wb)
+        escr[k, X_F] = f
+        escr[k, X_FE] = fe
+        escr[k, X_CT] = ct
+        escr[k, X_V] = ve
+        escr[k, X_DV] = dve * wa
+        escr[k, X_PD] = (f - fe) * (ga * wa - gb * wb)
+        if bi[ia, B_LOCAL] >= 0:
+            scr[ia, W_RNEW] -= ga * f
+        if bi[ib, B_LOCAL] >= 0:
+            scr[ib, W_RNEW] += gb * f
+
+
+@njit(cache=True, error_model="numpy")
+def prepare_linear(h, bs, scr, escr, bf, bi, ef, ei, tf, ti, harm, btq, cl, cb_idx, ce_idx,
+                   linv):
+    """The inverse Jacobian of every linear cluster at step h into linv[cl[c, C_INV_OFF]:]
+    (row-major m x m). It is constant: linear elements, no crank, speed-independent torques.
+
+    scr, escr: scratch copies (overwritten)."""
+    mc = 1
+    for c in range(cl.shape[0]):
+        mc = max(mc, cl[c, C_B1] - cl[c, C_B0])
+    resid = np.zeros(mc)
+    jac = np.zeros((mc, mc))
+    col = np.zeros(mc)
+    lu = np.zeros((mc, mc))
+    tqs = np.zeros((ti.shape[0], 2))
+    for c in range(cl.shape[0]):
+        m = cl[c, C_B1] - cl[c, C_B0]
+        if cl[c, C_LINEAR] == 0 or m == 0:
+            continue
+        _eval_cluster(c, h, bs, scr, resid, jac, escr, bf, bi, ef, ei, tf, ti, tqs, harm,
+                      btq, cl, cb_idx, ce_idx)
+        o = cl[c, C_INV_OFF]
+        for q in range(m):
+            for r in range(m):
+                lu[r, :m] = jac[r, :m]
+                col[r] = 1.0 if r == q else 0.0
+            _solve_inplace(lu, col, m)
+            for r in range(m):
+                linv[o + r * m + q] = col[r]
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _solve_linear(c, h, bs, scr, resid, jac, escr, bf, bi, ef, ei, tf, ti, tqs, harm, btq,
+                  cl, cb_idx, ce_idx, linv):
+    """One linear cluster: one residual evaluation, the step by the precomputed inverse
+    Jacobian (exact: the residual is affine in the speeds), R(t1) and forces at the result."""
+    b0 = cl[c, C_B0]
+    m = cl[c, C_B1] - b0
+    o = cl[c, C_INV_OFF]
+    if cl[c, C_SIMPLE] == 1:
+        # one free body, no element: (a + h/2 (d + Z)) w1 = a w0 + etaf + h/2 (R_n + M + 2 Z w_in)
+        i = cb_idx[b0]
+        mt, _ = body_torque(i, 0.0, 0.0, h, bi, tf, ti, tqs, harm, btq)
+        w0 = bs[i, S_OMEGA]
+        a = bf[i, B_INERTIA] + bf[i, B_ETAZ]
+        w1 = (a * w0 + scr[i, W_ETAF] + 0.5 * h * (bs[i, S_RLAST] + mt + scr[i, W_ZW2])) * linv[o]
+        scr[i, W_NEW] = w1
+        scr[i, W_MNEW] = mt
+        scr[i, W_RNEW] = mt - bf[i, B_DAMPING] * w1 - bf[i, B_ZSUM] * w1 + scr[i, W_ZW2]
+        return
+    _eval_cluster(c, h, bs, scr, resid, jac, escr, bf, bi, ef, ei, tf, ti, tqs, harm, btq,
+                  cl, cb_idx, ce_idx)
+    for p in range(m):
+        d = 0.0
+        for q in range(m):
+            d -= linv[o + p * m + q] * resid[q]
+        scr[cb_idx[b0 + p], W_NEW] += d
+    _finish_linear(c, h, bs, scr, escr, bf, bi, ef, ei, cl, cb_idx, ce_idx)
+
+
+@njit(cache=True, inline="always", error_model="numpy")
 def _stat(st, s, x):
     st[s, ST_SUM] += x
     st[s, ST_SQ] += x * x
@@ -387,9 +550,11 @@ def initialize(bs, ss, escr, bf, bi, sf, si, ef, ei, tf, ti, tab, harm, btq, cl,
         escr[k, X_V] = ve
         escr[k, X_DV] = dve * wa
         escr[k, X_PD] = (f - fe) * (ga * wa - gb * wb)
+    tqs = np.zeros((ti.shape[0], 2))
+    torque_time(0.0, tf, ti, tab, tqs)
     for c in range(cl.shape[0]):
         # h = 0: the trial state is the state at t = 0 itself
-        _eval_cluster(c, 0.0, 0.0, bs, scr, resid, jac, escr, bf, bi, ef, ei, tf, ti, tab,
+        _eval_cluster(c, 0.0, bs, scr, resid, jac, escr, bf, bi, ef, ei, tf, ti, tqs,
                       harm, btq, cl, cb_idx, ce_idx)
     for i in range(nb):
         if bi[i, B_FIXED] == 1:
@@ -407,10 +572,10 @@ def initialize(bs, ss, escr, bf, bi, sf, si, ef, ei, tf, ti, tab, harm, btq, cl,
         escr[k, X_CT_PREV] = escr[k, X_CT]
 
 
-@njit(cache=True, error_model="numpy")
-def write_output(o, n, h, bs, ubuf, vbuf, ss, escr, st, acc_e, bf, sf, si, ei, ef,
-                 o_body, o_sht, o_shw, o_elf, o_elct, o_env, o_energy):
-    """Store output sample o (state after step n)."""
+@njit(cache=True, inline="always", error_model="numpy")
+def write_output(o, n, h, bs, ubuf, vbuf, ihead, escr, st, acc_e, bf, sf, si, ei, ef,
+                 o_body, o_sht, o_shw, o_elf, o_elct, o_env, o_energy, ss):
+    """Store output sample o (state after step n; step n is in ring slot ihead[j])."""
     nb = bs.shape[0]
     ns = sf.shape[0]
     ne = ei.shape[0]
@@ -419,35 +584,44 @@ def write_output(o, n, h, bs, ubuf, vbuf, ss, escr, st, acc_e, bf, sf, si, ei, e
         o_body[o, i, 0] = bs[i, S_THETA]
         o_body[o, i, 1] = bs[i, S_OMEGA]
         o_body[o, i, 2] = bs[i, S_ACC]
-        irec, _ = crank_terms(bf, i, bs[i, S_THETA])
+        irec = crank_inertia(bf, i, bs[i, S_THETA])
         ke += 0.5 * (bf[i, B_INERTIA] + irec) * bs[i, S_OMEGA] ** 2
     eshaft = 0.0
     for j in range(ns):
         off = si[j, SH_OFF]
         bl = si[j, SH_LEN]
+        hd = ihead[j]
         d = sf[j, SH_DELAY]
-        pos = n - 0.5 * d
-        o_sht[o, j] = sf[j, SH_Z] * (_read(ubuf, off, bl, pos) - _read(vbuf, off, bl, pos))
-        o_shw[o, j, 0] = ubuf[off + (n % bl)]
-        o_shw[o, j, 1] = vbuf[off + (n % bl)]
+        mk = si[j, SH_MID_K]
+        mmu = sf[j, SH_MID_MU]
+        o_sht[o, j] = sf[j, SH_Z] * (_read_back(ubuf, off, bl, hd, mk, mmu)
+                                     - _read_back(vbuf, off, bl, hd, mk, mmu))
+        o_shw[o, j, 0] = ubuf[off + hd]
+        o_shw[o, j, 1] = vbuf[off + hd]
         o_shw[o, j, 2] = ss[j, SS_U_INT]
         o_shw[o, j, 3] = ss[j, SS_V_INT]
         # energy held by the shaft: Z * int_0^tau (u^2 + v^2) ds over the delay lines
+        # (trapezoid over the samples n, n-1, .., n-mm, then the fractional end)
         mm = int(math.floor(d))
+        p = hd
+        u0 = ubuf[off + p]
+        v0 = vbuf[off + p]
+        a_prev = u0 * u0 + v0 * v0
         sacc = 0.0
         for q in range(mm):
-            u0 = ubuf[off + ((n - q) % bl)]
-            u1 = ubuf[off + ((n - q - 1) % bl)]
-            v0 = vbuf[off + ((n - q) % bl)]
-            v1 = vbuf[off + ((n - q - 1) % bl)]
-            sacc += 0.5 * (u0 * u0 + u1 * u1 + v0 * v0 + v1 * v1)
+            p = p - 1 if p > 0 else bl - 1
+            u1 = ubuf[off + p]
+            v1 = vbuf[off + p]
+            a1 = u1 * u1 + v1 * v1
+            sacc += 0.5 * (a_prev + a1)
+            a_prev = a1
         frac = d - mm
         if frac > 0.0:
-            u0 = ubuf[off + ((n - mm) % bl)]
-            v0 = vbuf[off + ((n - mm) % bl)]
-            ue = _read(ubuf, off, bl, n - d)
-            ve = _read(vbuf, off, bl, n - d)
-            sacc += 0.5 * frac * (u0 * u0 + ue * ue + v0 * v0 + ve * ve)
+            # p is the slot of step n - mm; the end n - d lies frac before it
+            pe = p - 1 if p > 0 else bl - 1
+            ue = frac * ubuf[off + pe] + (1.0 - frac) * ubuf[off + p]
+            ve = frac * vbuf[off + pe] + (1.0 - frac) * vbuf[off + p]
+            sacc += 0.5 * frac * (a_prev + ue * ue + ve * ve)
         eshaft += sf[j, SH_Z] * sacc * h
     velas = 0.0
     for k in range(ne):
@@ -472,12 +646,14 @@ def write_output(o, n, h, bs, ubuf, vbuf, ss, escr, st, acc_e, bf, sf, si, ei, e
 
 @njit(cache=True, error_model="numpy", _nrt=False)
 def advance(target_step, dt, every, istate, bs, ubuf, vbuf, ss, escr, gc, st, acc_e, scr,
-            resid, jac,
+            resid, jac, ihead, tqs, linv,
             o_body, o_sht, o_shw, o_elf, o_elct, o_env, o_energy,
             bf, bi, sf, si, ef, ei, tf, ti, tab, harm, btq, cl, cb_idx, ce_idx, max_cluster):
     """Advance the state from step istate[0] to `target_step`. Returns a status code.
 
-    istate: [step, failed cluster, Newton evaluations so far].
+    istate: [step, failed cluster, residual evaluations so far]. Scratch (any contents):
+    scr (nb, 6), resid (max_cluster,), jac (max_cluster, max_cluster), ihead (ns,) int,
+    tqs (nt, 2). linv: the linear clusters' inverse Jacobians at this dt (prepare_linear).
     """
     nb = bs.shape[0]
     ns = sf.shape[0]
@@ -486,8 +662,11 @@ def advance(target_step, dt, every, istate, bs, ubuf, vbuf, ss, escr, gc, st, ac
     h = dt
     n = istate[0]
     evals = istate[2]
+    for j in range(ns):  # ring slot of step n (the only modulo: once per call)
+        ihead[j] = n % si[j, SH_LEN]
     while n < target_step:
         t1 = (n + 1) * h
+        torque_time(t1, tf, ti, tab, tqs)
         # 1. waves arriving at t1 and the known forcing they bring
         for i in range(nb):
             scr[i, W_ZW2] = 0.0
@@ -496,22 +675,27 @@ def advance(target_step, dt, every, istate, bs, ubuf, vbuf, ss, escr, gc, st, ac
             off = si[j, SH_OFF]
             bl = si[j, SH_LEN]
             base = si[j, SH_BASE]
+            hd = ihead[j]
             if base >= 0:  # centred 4-point Lagrange at i0 + mu, i0 = n - base (passive)
-                i0 = n - base
                 c0 = sf[j, SH_C0]
                 c1 = sf[j, SH_C1]
                 c2 = sf[j, SH_C2]
                 c3 = sf[j, SH_C3]
-                q0 = off + ((i0 - 1) % bl)
-                q1 = off + (i0 % bl)
-                q2 = off + ((i0 + 1) % bl)
-                q3 = off + ((i0 + 2) % bl)
+                q0 = _back(hd, base + 1, bl)
+                q1 = _next(q0, bl)
+                q2 = _next(q1, bl)
+                q3 = _next(q2, bl)
+                q0 += off
+                q1 += off
+                q2 += off
+                q3 += off
                 vin = c0 * vbuf[q0] + c1 * vbuf[q1] + c2 * vbuf[q2] + c3 * vbuf[q3]
                 uin = c0 * ubuf[q0] + c1 * ubuf[q1] + c2 * ubuf[q2] + c3 * ubuf[q3]
-            else:  # delay below 2 steps: linear interpolation
-                pos = (n + 1) - sf[j, SH_DELAY]
-                vin = _read(vbuf, off, bl, pos)
-                uin = _read(ubuf, off, bl, pos)
+            else:  # delay below 2 steps: linear interpolation at n + 1 - delay
+                lk = si[j, SH_LIN_K]
+                lmu = sf[j, SH_LIN_MU]
+                vin = _read_back(vbuf, off, bl, hd, lk, lmu)
+                uin = _read_back(ubuf, off, bl, hd, lk, lmu)
             ss[j, SS_VIN_NEW] = vin
             ss[j, SS_UIN_NEW] = uin
             L = si[j, SH_LEFT]
@@ -522,7 +706,8 @@ def advance(target_step, dt, every, istate, bs, ubuf, vbuf, ss, escr, gc, st, ac
             ez = sf[j, SH_ETA] * z
             scr[L, W_ETAF] += 2.0 * ez * (vin - ss[j, SS_WIN_L])
             scr[R, W_ETAF] += 2.0 * ez * (uin - ss[j, SS_WIN_R])
-        # 2. clusters: trapezoid, Newton from an explicit predictor
+        # 2. clusters: trapezoid; linear ones in one evaluation, the others by Newton from
+        # an explicit predictor
         for i in range(nb):
             scr[i, W_NEW] = bs[i, S_OMEGA] + h * bs[i, S_ACC] if bi[i, B_FIXED] == 0 else 0.0
         for c in range(ncl):
@@ -530,14 +715,16 @@ def advance(target_step, dt, every, istate, bs, ubuf, vbuf, ss, escr, gc, st, ac
             m = cl[c, C_B1] - b0
             if m == 0:
                 continue
+            if cl[c, C_LINEAR] == 1:
+                _solve_linear(c, h, bs, scr, resid, jac, escr, bf, bi, ef, ei, tf, ti, tqs,
+                              harm, btq, cl, cb_idx, ce_idx, linv)
+                evals += 1
+                continue
             it = 0
-            final = False
             while True:
-                _eval_cluster(c, t1, h, bs, scr, resid, jac, escr, bf, bi, ef, ei, tf, ti,
-                              tab, harm, btq, cl, cb_idx, ce_idx)
+                _eval_cluster(c, h, bs, scr, resid, jac, escr, bf, bi, ef, ei, tf, ti, tqs,
+                              harm, btq, cl, cb_idx, ce_idx)
                 it += 1
-                if final:
-                    break
                 for p in range(m):
                     resid[p] = -resid[p]
                 _solve_inplace(jac, resid, m)
@@ -548,9 +735,7 @@ def advance(target_step, dt, every, istate, bs, ubuf, vbuf, ss, escr, gc, st, ac
                     e = abs(resid[p]) / (1.0 + abs(scr[i, W_NEW]))
                     if not (e <= err):  # also catches NaN
                         err = e
-                if cl[c, C_LINEAR] == 1:
-                    final = True  # one step is exact; evaluate once more for R(t1)
-                elif err < NEWTON_TOL:
+                if err < NEWTON_TOL:
                     break
                 if it > NEWTON_MAXITER or not math.isfinite(err):
                     istate[0] = n
@@ -570,7 +755,7 @@ def advance(target_step, dt, every, istate, bs, ubuf, vbuf, ss, escr, gc, st, ac
             acc_e[E_DAMP_BODY] += 0.5 * h * bf[i, B_DAMPING] * (w0 * w0 + w1 * w1)
             th1 = bs[i, S_THETA] + 0.5 * h * (w0 + w1)
             if bi[i, B_FIXED] == 0:
-                irec1, _ = crank_terms(bf, i, th1)
+                irec1 = crank_inertia(bf, i, th1)
                 bs[i, S_ACC] = ((scr[i, W_RNEW] + scr[i, W_ETAF] / h)
                                 / (bf[i, B_INERTIA] + irec1 + bf[i, B_ETAZ]))
             else:
@@ -589,12 +774,14 @@ def advance(target_step, dt, every, istate, bs, ubuf, vbuf, ss, escr, gc, st, ac
             uin = ss[j, SS_UIN_NEW]
             uo = bs[L, S_OMEGA] - vin
             vo = bs[R, S_OMEGA] - uin
-            prev = off + (n % bl)
+            hd = ihead[j]
+            prev = off + hd
             ss[j, SS_U_INT] += 0.5 * h * (ubuf[prev] + uo)
             ss[j, SS_V_INT] += 0.5 * h * (vbuf[prev] + vo)
-            slot = off + ((n + 1) % bl)
-            ubuf[slot] = uo
-            vbuf[slot] = vo
+            hd = _next(hd, bl)
+            ihead[j] = hd
+            ubuf[off + hd] = uo
+            vbuf[off + hd] = vo
             ez = sf[j, SH_ETA] * sf[j, SH_Z]
             if ez != 0.0:  # work of the end damping torques -eta Z d/dt(omega - 2 w_in)
                 wl0 = scr[L, W_OLD]
@@ -619,17 +806,20 @@ def advance(target_step, dt, every, istate, bs, ubuf, vbuf, ss, escr, gc, st, ac
         n += 1
         # 4. statistics and envelopes at full rate (shaft mid-span, element torques)
         for j in range(ns):
-            pos = n - 0.5 * sf[j, SH_DELAY]
             off = si[j, SH_OFF]
             bl = si[j, SH_LEN]
-            _stat(st, j, sf[j, SH_Z] * (_read(ubuf, off, bl, pos) - _read(vbuf, off, bl, pos)))
+            hd = ihead[j]
+            mk = si[j, SH_MID_K]
+            mmu = sf[j, SH_MID_MU]
+            _stat(st, j, sf[j, SH_Z] * (_read_back(ubuf, off, bl, hd, mk, mmu)
+                                        - _read_back(vbuf, off, bl, hd, mk, mmu)))
         for k in range(ne):
             f = escr[k, X_F]
             _stat(st, ns + k, f * ef[k, 6] if ei[k, E_CODE] == EL_GEAR_CODE else f)
         # 5. output sample
         if n % every == 0:
-            write_output(n // every, n, h, bs, ubuf, vbuf, ss, escr, st, acc_e, bf, sf, si,
-                         ei, ef, o_body, o_sht, o_shw, o_elf, o_elct, o_env, o_energy)
+            write_output(n // every, n, h, bs, ubuf, vbuf, ihead, escr, st, acc_e, bf, sf, si,
+                         ei, ef, o_body, o_sht, o_shw, o_elf, o_elct, o_env, o_energy, ss)
             for i in range(nb):
                 if not math.isfinite(bs[i, S_OMEGA]):
                     istate[0] = n

@@ -93,9 +93,14 @@ class Run:
         self._model = a.packed() + (a.max_cluster,)
         bf, bi, sf, si, ef, ei, tf, ti, tab, harm, btq, cl, cb_idx, ce_idx, mc = self._model
         K.initialize(self.bs, self.ss, self.escr, *self._model)
-        K.write_output(0, 0, dt, self.bs, self.ubuf, self.vbuf, self.ss, self.escr, self.st,
+        m = np.diff(a.cl_body_ptr)
+        self.linv = np.zeros(int((m * m).sum()))
+        K.prepare_linear(dt, self.bs, np.zeros((nb, 6)), self.escr.copy(), bf, bi, ef, ei, tf,
+                         ti, harm, btq, cl, cb_idx, ce_idx, self.linv)
+        ihead = np.zeros(ns, np.int64)  # ring slot of step 0
+        K.write_output(0, 0, dt, self.bs, self.ubuf, self.vbuf, ihead, self.escr, self.st,
                        self.acc_e, bf, sf, si, ei, ef, self.o_body, self.o_sht, self.o_shw,
-                       self.o_elf, self.o_elct, self.o_env, self.o_energy)
+                       self.o_elf, self.o_elct, self.o_env, self.o_energy, self.ss)
         first = np.concatenate([self.o_sht[0], self.o_elf[0]])
         self.st[:, K.ST_SUM] = first
         self.st[:, K.ST_SQ] = first**2
@@ -106,7 +111,8 @@ class Run:
         self.o_env[0, :, 0] = first
         self.o_env[0, :, 1] = first
         mc = self._model[-1]
-        scratch = (np.zeros((nb, 6)), np.zeros(mc), np.zeros((mc, mc)))
+        scratch = (np.zeros((nb, 6)), np.zeros(mc), np.zeros((mc, mc)), ihead,
+                   np.zeros((len(a.tq_code), 2)), self.linv)
         self._state = (self.istate, self.bs, self.ubuf, self.vbuf, self.ss, self.escr,
                        self.gc, self.st, self.acc_e, *scratch, self.o_body, self.o_sht, self.o_shw,
                        self.o_elf, self.o_elct, self.o_env, self.o_energy)
