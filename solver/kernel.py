@@ -21,6 +21,19 @@ arguments: CPython compiles longer calls as ``f(*args)``, which numba cannot inl
 loop is compiled without numba's reference counting (``_nrt=False``; it allocates nothing:
 scratch arrays come from the caller) and with ``error_model="numpy"`` (no zero-division
 checks); the two together made a step about 10 x cheaper.
+
+Further (results equal to the earlier kernel up to floating-point reassociation,
+tests/test_kernel_equivalence.py): a linear cluster (cl[c, C_LINEAR]) takes ONE residual
+evaluation, its step by the inverse Jacobian precomputed for the run's dt (prepare_linear),
+then R(t1) and the element forces at the result (_finish_linear); a lone linear body without
+elements (C_SIMPLE) is solved in closed form. Delay-line slots come from a per-shaft ring
+position (ihead), not from a modulo per read; the mid-span and short-delay read positions
+are precomputed (k, mu) pairs. Time-only torque factors (tables, motor ripple) are evaluated
+once per step (torque_time); engine harmonics with orders k * base use the angle-addition
+recurrence (two transcendental calls instead of two per order); the crank inertia skips its
+derivative where unused. Residual evaluations counted in istate[2]: 1 per linear cluster.
+Cost: the inlining (write_output, _eval_cluster in both paths) made the cold-cache compile
+about 3 x longer (~45-65 s instead of ~15-20 s on the 2-core machine; warm cache < 1 s).
 """
 
 from __future__ import annotations
