@@ -30,6 +30,7 @@ import solver
 from . import export, summary
 from .editor_panel import EditorPanel
 from .panels import ParameterPanel
+from .playback import attach as attach_playback
 from .scene import DrivelineScene
 from .views import PlotPanel
 from .worker import Chunking, RunSpec, SolverWorker
@@ -111,7 +112,8 @@ class Explorer:
 
         self._configure(server)
         self._build_gui(server.gui)
-        self.scene = DrivelineScene(server.scene)
+        self.scene = DrivelineScene(server.scene, server)
+        self.playback = attach_playback(self)  # 3D animation controls (issue 6)
         self.worker = SolverWorker(solver.Run, self, chunking=self.options.chunking)
         self.load_preset(preset.stem)
         self.editor = EditorPanel(self, self.editor_folder)
@@ -301,6 +303,7 @@ class Explorer:
             if self.view.update(publish, driveline=run.driveline, result=result, complete=True,
                                 generation=generation, frequencies=freqs):
                 self._mark_first_shown(generation)
+                self.scene.update(result)  # animate the new result in 3D (issue 6)
                 self.about.content = summary.driveline_markdown(run.driveline, freqs)
                 self._outcome[generation] = self._done_text(generation, run, "")
         elif run.tag == "baseline":
@@ -359,4 +362,5 @@ class Explorer:
                 pass
 
     def stop(self) -> None:
+        self.playback.stop()
         self.worker.stop()
