@@ -46,6 +46,7 @@ from numba import njit
 # status codes returned by advance()
 OK, NEWTON_FAILED, NOT_FINITE = 0, 1, 2
 NEWTON_TOL = 1e-12
+NEWTON_STALL = 1e-8  # accept a stalled Newton update below this (rounding floor)
 NEWTON_MAXITER = 60
 
 # bf: body floats
@@ -464,6 +465,11 @@ def _finish_linear(c, h, bs, scr, escr, bf, bi, ef, ei, cl, cb_idx, ce_idx):
             scr[ib, W_RNEW] += gb * f
 
 
+# initialize() and prepare_linear() run once per run: they call a compiled (not inlined)
+# copy, which keeps the cold-cache compile time down
+_eval_cluster_once = njit(cache=True, error_model="numpy")(_eval_cluster.py_func)
+
+
 @njit(cache=True, error_model="numpy")
 def prepare_linear(h, bs, scr, escr, bf, bi, ef, ei, tf, ti, harm, btq, cl, cb_idx, ce_idx,
                    linv):
@@ -483,7 +489,7 @@ def prepare_linear(h, bs, scr, escr, bf, bi, ef, ei, tf, ti, harm, btq, cl, cb_i
         m = cl[c, C_B1] - cl[c, C_B0]
         if cl[c, C_LINEAR] == 0 or m == 0:
             continue
-        _eval_cluster(c, h, bs, scr, resid, jac, escr, bf, bi, ef, ei, tf, ti, tqs, harm,
+        _eval_cluster_once(c, h, bs, scr, resid, jac, escr, bf, bi, ef, ei, tf, ti, tqs, harm,
                       btq, cl, cb_idx, ce_idx)
         o = cl[c, C_INV_OFF]
         for q in range(m):
@@ -567,7 +573,7 @@ def initialize(bs, ss, escr, bf, bi, sf, si, ef, ei, tf, ti, tab, harm, btq, cl,
     torque_time(0.0, tf, ti, tab, tqs)
     for c in range(cl.shape[0]):
         # h = 0: the trial state is the state at t = 0 itself
-        _eval_cluster(c, 0.0, bs, scr, resid, jac, escr, bf, bi, ef, ei, tf, ti, tqs,
+        _eval_cluster_once(c, 0.0, bs, scr, resid, jac, escr, bf, bi, ef, ei, tf, ti, tqs,
                       harm, btq, cl, cb_idx, ce_idx)
     for i in range(nb):
         if bi[i, B_FIXED] == 1:
@@ -657,7 +663,7 @@ def write_output(o, n, h, bs, ubuf, vbuf, ihead, escr, st, acc_e, bf, sf, si, ei
     o_energy[o, 7] = acc_e[E_ETA]
 
 
-@njit(cache=True, error_model="numpy", _nrt=False)
+@njit(cache=True, error_model="numpy", _nrt=False, nogil=True)
 def advance(target_step, dt, every, istate, bs, ubuf, vbuf, ss, escr, gc, st, acc_e, scr,
             resid, jac, ihead, tqs, linv,
             o_body, o_sht, o_shw, o_elf, o_elct, o_env, o_energy,
@@ -734,6 +740,7 @@ def advance(target_step, dt, every, istate, bs, ubuf, vbuf, ss, escr, gc, st, ac
                 evals += 1
                 continue
             it = 0
+            err_prev = np.inf
             while True:
                 _eval_cluster(c, h, bs, scr, resid, jac, escr, bf, bi, ef, ei, tf, ti, tqs,
                               harm, btq, cl, cb_idx, ce_idx)
@@ -750,6 +757,11 @@ def advance(target_step, dt, every, istate, bs, ubuf, vbuf, ss, escr, gc, st, ac
                         err = e
                 if err < NEWTON_TOL:
                     break
+                # converged to rounding: at large angles (|theta| ~ 1e3 rad) the mesh
+                # deflection is a difference of large numbers and the update stalls near 1e-10
+                if it >= 3 and err < NEWTON_STALL and err > 0.5 * err_prev:
+                    break
+                err_prev = err
                 if it > NEWTON_MAXITER or not math.isfinite(err):
                     istate[0] = n
                     istate[1] = c
@@ -810,7 +822,7 @@ def advance(target_step, dt, every, istate, bs, ubuf, vbuf, ss, escr, gc, st, ac
             acc_e[E_PARAM] += 0.5 * h * (escr[k, X_DV_PREV] + escr[k, X_DV])
             escr[k, X_PD_PREV] = escr[k, X_PD]
             escr[k, X_DV_PREV] = escr[k, X_DV]
-            if ei[k, E_CODE] == EL_GEAR_CODE:
+            if ei[k, E_CODE] == EL_GEAR_CODE and ef[k, 4] > 0.0:  # meshes with backlash
                 if escr[k, X_CT] != 0.0 and escr[k, X_CT_PREV] == 0.0:
                     gc[k, G_IMPACTS] += 1
                 if escr[k, X_CT] == 0.0:
