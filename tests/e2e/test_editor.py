@@ -31,6 +31,10 @@ def add(page: Page, explorer, kind: str, where_prefix: str) -> None:
     ed = explorer.editor
     n = len(ed.draft.names())
     pick(page, ed.kind, kind)
+    # the server fills the "where" options in its callback of the kind change: wait for it
+    # (on a loaded machine it can come after the dropdown shows the new kind)
+    until(page, lambda: any(o.startswith(where_prefix) for o in ed.where.options),
+          f"no '{where_prefix}' option in {ed.where.options}")
     where = next(o for o in ed.where.options if o.startswith(where_prefix))
     pick(page, ed.where, where)
     page.get_by_role("button", name="Add", exact=True).click()
