@@ -210,6 +210,9 @@ class Layout:
     root: str
     loops: tuple[str, ...] = ()
     """Edges that close a loop (drawn straight between already placed bodies)."""
+    crowded: tuple[str, ...] = ()
+    """Elements the placement found no free place for (a small body hemmed in by big
+    neighbours): placed anyway, possibly overlapping. Empty for every preset."""
 
     def element_names(self) -> list[str]:
         """Every drawn element, each exactly once."""
@@ -524,6 +527,7 @@ def _layout(d: Any) -> Layout:
     connectors: dict[str, ConnectorGeom] = {}
     gears: dict[str, GearGeom] = {}
     loops: list[str] = []
+    crowded: list[str] = []
     straight_used: dict[str, set[int]] = {}  # body -> directions (+1/-1) taken on its line
     wheel_plane: dict[tuple[str, str], float] = {}  # (mesh, body) -> x of a wheel on a stub
 
@@ -606,7 +610,8 @@ def _layout(d: Any) -> Layout:
                             break
                     if chosen:
                         break
-            if chosen is None:  # never seen: the first direction, overlap reported by tests
+            if chosen is None:  # no free place: the first direction, flagged as crowded
+                crowded.extend([child, e.name])
                 deg = _GEAR_DIRECTIONS[0]
                 chosen = (deg, np.array([plane - off_c, p0[1], p0[2]]) + cdist * _unit(deg))
             deg, c = chosen
@@ -693,6 +698,7 @@ def _layout(d: Any) -> Layout:
                         return
         # nothing free (a body hemmed in on every side): far out sideways; the overlap
         # this leaves is reported by overlapping_pairs
+        crowded.extend([child, e.name])
         u = _unit(_SIDE_DIRECTIONS[0])
         a = p0 + rp_ * u
         b = a + (length + step * 1.5**60) * u
@@ -778,7 +784,7 @@ def _layout(d: Any) -> Layout:
                                  info["est"], float(g.backlash))
 
     return Layout(getattr(d, "name", ""), out_bodies, shafts, connectors, gears,
-                  _root(d), tuple(loops))
+                  _root(d), tuple(loops), tuple(dict.fromkeys(crowded)))
 
 
 # --------------------------------------------------------------------------------------

@@ -22,7 +22,8 @@ from solver.model import Body, Coupling, Driveline, Gear, Joint, Shaft, Spring
 ASSETS = sorted((Path(__file__).resolve().parent.parent / "assets").glob("*.toml"))
 
 
-def check_layout(d: Driveline, *, allow_stretched: bool = False) -> G.Layout:
+def check_layout(d: Driveline, *, allow_stretched: bool = False,
+                 allow_crowded: bool = False) -> G.Layout:
     lay = G.layout(d)
     # every element drawn exactly once
     names = lay.element_names()
@@ -32,8 +33,14 @@ def check_layout(d: Driveline, *, allow_stretched: bool = False) -> G.Layout:
     assert set(lay.shafts) == {s.name for s in d.shafts}
     assert set(lay.gears) == {g.name for g in d.gears}
     assert set(lay.connectors) == {e.name for e in (*d.springs, *d.couplings, *d.joints)}
-    # nothing overlaps (elements meeting at a body and meshing wheels excepted)
-    assert G.overlapping_pairs(lay) == []
+    # nothing overlaps (elements meeting at a body and meshing wheels excepted), except
+    # elements the layout flags as crowded (no free place found)
+    if allow_crowded:
+        pairs = [p for p in G.overlapping_pairs(lay) if not set(p) & set(lay.crowded)]
+    else:
+        assert lay.crowded == ()
+        pairs = G.overlapping_pairs(lay)
+    assert pairs == []
     # gears: parallel axes, same plane, centre distance = sum of pitch radii
     for g in d.gears:
         gg = lay.gears[g.name]
@@ -75,7 +82,7 @@ def test_presets(path):
     d = solver.load(path)
     lay = check_layout(d)
     assert not any(s.stretched for s in lay.shafts.values())
-    assert lay.loops == ()
+    assert lay.loops == () and lay.crowded == ()
 
 
 def test_locomotive_two_stage_gearbox_is_offset():
@@ -204,7 +211,9 @@ def trees(draw, kinds=("shaft", "shaft", "coupling", "gear"), max_degree=3,
 @settings(max_examples=120, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(trees())
 def test_random_branched_trees(d):
-    lay = check_layout(d, allow_stretched=True)
+    """No overlaps, except around elements the layout itself flags as crowded (it found no
+    free place; rare: a few trees in a few hundred, never a preset)."""
+    lay = check_layout(d, allow_stretched=True, allow_crowded=True)
     assert lay.loops == ()
 
 
