@@ -594,8 +594,8 @@ def _icon(name: str) -> Any:
     return getattr(viser.Icon, name)
 
 
-COLORMAP = np.array([  # (position, r, g, b): dark blue -> teal -> yellow -> red
-    (0.0, 40, 60, 160), (0.35, 30, 160, 170), (0.65, 240, 220, 60), (1.0, 215, 40, 40)])
+COLORMAP = np.array([  # (position, r, g, b): steel blue-grey -> teal -> yellow -> red
+    (0.0, 150, 170, 205), (0.35, 40, 175, 160), (0.65, 245, 215, 50), (1.0, 215, 40, 40)])
 
 
 def colormap(v: np.ndarray) -> np.ndarray:

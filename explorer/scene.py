@@ -52,16 +52,21 @@ SELECT_COLOR = (255, 40, 200)
 
 def cylinder(radius: float, width: float, n: int = 32, x0: float | None = None
              ) -> tuple[np.ndarray, np.ndarray]:
-    """A closed cylinder along x, centred at 0 (or from x0 to x0 + width)."""
+    """A closed cylinder along x, centred at 0 (or from x0 to x0 + width). The caps have
+    their own vertices, so the side shades smoothly and the caps flat."""
     a = np.linspace(0.0, 2 * np.pi, n, endpoint=False)
     lo = -width / 2 if x0 is None else x0
     hi = lo + width
     ring = np.stack([np.zeros(n), radius * np.cos(a), radius * np.sin(a)], axis=1)
-    v = np.concatenate([ring + (lo, 0, 0), ring + (hi, 0, 0), [[lo, 0, 0], [hi, 0, 0]]])
+    v = np.concatenate([ring + (lo, 0, 0), ring + (hi, 0, 0),      # side
+                        ring + (lo, 0, 0), ring + (hi, 0, 0),      # caps
+                        [[lo, 0, 0], [hi, 0, 0]]])
     f = []
+    c0, c1 = 4 * n, 4 * n + 1
     for i in range(n):
         j = (i + 1) % n
-        f += [(i, j, n + j), (i, n + j, n + i), (2 * n, j, i), (2 * n + 1, n + i, n + j)]
+        f += [(i, j, n + j), (i, n + j, n + i), (c0, 2 * n + j, 2 * n + i),
+              (c1, 3 * n + i, 3 * n + j)]
     return v.astype(np.float32), np.array(f, dtype=np.uint32)
 
 
@@ -200,6 +205,9 @@ class DrivelineScene:
         self._labels_visible = True
         self._selection: Any = None
         scene.set_up_direction("+z")
+        # no shadow maps: with software WebGL a shadow pass per light per frame is what
+        # costs the frame rate once things move
+        scene.configure_default_lights(enabled=True, cast_shadow=False)
 
     # -- building ------------------------------------------------------------------------
     def show(self, driveline: Any) -> None:
@@ -219,8 +227,8 @@ class DrivelineScene:
             self._body_index = {b.name: i for i, b in enumerate(driveline.bodies)}
             lo, hi = lay.bounds()
             sc.add_frame("/driveline", show_axes=False)
-            sc.add_grid("/driveline/ground", width=float(hi[0] - lo[0]) + 2.0,
-                        height=float(hi[1] - lo[1]) + 2.0, cell_size=0.25,
+            sc.add_grid("/driveline/ground", width=float(hi[0] - lo[0]) + 0.6,
+                        height=float(hi[1] - lo[1]) + 0.6, cell_size=0.1,
                         position=(float(lo[0] + hi[0]) / 2, float(lo[1] + hi[1]) / 2,
                                   float(lo[2]) - 0.05))
             for b in lay.bodies.values():
@@ -258,13 +266,13 @@ class DrivelineScene:
             w0 = self.layout.wheels(b.name)[0]
             x = w0.centre[0] - b.position[0] + w0.face_width / 2
             v, f = box((x, -0.12 * r, 0.0), (x + 0.004, 0.12 * r, 0.9 * r))
-            meshes.append(sc.add_mesh_simple(f"{base}/mark", v, f, color=MARK_COLOR))
+            meshes.append(self._mesh(f"{base}/mark", v, f, color=MARK_COLOR))
         elif b.kind == "fixed":
             v, f = box((-b.width / 2, -b.radius, -b.radius), (b.width / 2, b.radius, b.radius))
-            meshes.append(sc.add_mesh_simple(f"{base}/block", v, f, color=color))
+            meshes.append(self._mesh(f"{base}/block", v, f, color=color))
         else:
             v, f = cylinder(b.radius, b.width, 48)
-            meshes.append(sc.add_mesh_simple(f"{base}/drum", v, f, color=color,
+            meshes.append(self._mesh(f"{base}/drum", v, f, color=color,
                                              opacity=0.9 if b.kind == "vehicle" else None))
             # marks: a dark bar across both faces, and (crank) the crank pin
             t = 0.01 * b.radius + 0.001
@@ -276,16 +284,21 @@ class DrivelineScene:
                 v2, f2 = box((-b.width / 2 - t, -0.97 * b.radius, -0.06 * b.radius),
                              (b.width / 2 + t, 0.97 * b.radius, 0.06 * b.radius))
                 v, f = merge((v, f), (v2, f2))
-            meshes.append(sc.add_mesh_simple(f"{base}/mark", v, f, color=MARK_COLOR))
+            meshes.append(self._mesh(f"{base}/mark", v, f, color=MARK_COLOR))
             if b.kind == "crank" and b.crank_radius > 0:
                 rr = min(b.crank_radius, 0.85 * b.radius)
                 pin_r = 0.22 * b.radius
                 pv, pf = cylinder(pin_r, b.width * 1.6, 16)
                 pv = pv + np.array([0.0, rr * math.cos(b.crank_phase),
                                     rr * math.sin(b.crank_phase)], dtype=np.float32)
-                meshes.append(sc.add_mesh_simple(f"{base}/pin", pv, pf, color=(200, 60, 50)))
+                meshes.append(self._mesh(f"{base}/pin", pv, pf, color=(200, 60, 50)))
         for m in meshes:
             self._clickable(m, b.name)
+
+    def _mesh(self, name: str, v: np.ndarray, f: np.ndarray, **kw: Any) -> Any:
+        kw.setdefault("cast_shadow", False)
+        kw.setdefault("receive_shadow", False)
+        return self._scene.add_mesh_simple(name, v, f, **kw)
 
     def _add_wheels(self, b: geometry.BodyGeom) -> None:
         sc = self._scene
@@ -296,7 +309,7 @@ class DrivelineScene:
                     continue
                 clearance = self._clearance(g)
                 v, f = wheel_mesh(w, np.asarray(w.centre) - b.position, clearance)
-                h = sc.add_mesh_simple(f"/driveline/bodies/{b.name}/wheel_{g.name}", v, f,
+                h = self._mesh(f"/driveline/bodies/{b.name}/wheel_{g.name}", v, f,
                                        color=KIND_COLORS["gear"] if side == "to" else (200, 185, 110),
                                        flat_shading=True)
                 self._clickable(h, b.name)
@@ -347,12 +360,13 @@ class DrivelineScene:
         self._shaft_mesh = sc.add_batched_meshes_simple(
             "/driveline/shafts", v, f, batched_wxyzs=self._seg_base,
             batched_positions=self._seg_pos, batched_scales=self._seg_scale,
-            batched_colors=np.tile(np.array(colormap(0.0), np.uint8), (k, 1)), lod="off")
+            batched_colors=np.tile(np.array(colormap(0.0), np.uint8), (k, 1)), lod="off",
+            cast_shadow=False, receive_shadow=False)
         sv, sf = box((0.0, -0.3, 0.92), (1.0, 0.3, 1.1))
         self._stripe_mesh = sc.add_batched_meshes_simple(
             "/driveline/shaft_stripes", sv, sf, batched_wxyzs=self._seg_base,
             batched_positions=self._seg_pos, batched_scales=self._seg_scale,
-            batched_colors=MARK_COLOR, lod="off")
+            batched_colors=MARK_COLOR, lod="off", cast_shadow=False, receive_shadow=False)
         for h in (self._shaft_mesh, self._stripe_mesh):
             h.on_click(self._ray_pick)
 
@@ -372,7 +386,7 @@ class DrivelineScene:
         else:  # coupling: elastic element between two flanges
             v, f = merge(cylinder(c.radius, length, 24, x0=0.0),
                          cylinder(1.25 * c.radius, 0.2 * length, 24, x0=0.4 * length))
-        h = self._scene.add_mesh_simple(
+        h = self._mesh(
             f"/driveline/connectors/{c.name}", v, f, color=CONNECTOR_COLORS.get(c.kind),
             position=c.start, wxyz=tuple(q_from_x(d)))
         self._clickable(h, c.name)
@@ -401,7 +415,7 @@ class DrivelineScene:
         lo = np.min([b.lo for b in boxes], axis=0) - 0.01
         hi = np.max([b.hi for b in boxes], axis=0) + 0.01
         v, f = box(tuple(lo), tuple(hi))
-        self._selection = self._scene.add_mesh_simple("/driveline/selection", v, f,
+        self._selection = self._mesh("/driveline/selection", v, f,
                                                       color=SELECT_COLOR, wireframe=True)
 
     def show_labels(self, visible: bool) -> None:
@@ -413,7 +427,7 @@ class DrivelineScene:
     def _set_camera(self, lo: np.ndarray, hi: np.ndarray) -> None:
         centre = (lo + hi) / 2
         span = float(max(hi[0] - lo[0], hi[2] - lo[2], 0.5))
-        position = centre + np.array([-0.25 * span, -1.05 * span, 0.45 * span])
+        position = centre + np.array([-0.12 * span, -0.85 * span, 0.32 * span])
         server = self._server
         if server is None:
             return
