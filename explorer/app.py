@@ -175,10 +175,10 @@ class Explorer:
             self._baseline_wanted = None
             if self.preset_select.value != name:
                 self.preset_select.value = name
-            self.about.content = summary.driveline_markdown(base, self._frequencies.get(base))
+            self.about.content = summary.driveline_markdown(base, self._modes(base))
             self.view.select_driveline(base)
             self.view.update(driveline=base, result=None, baseline=None, complete=False,
-                             frequencies=self._frequencies.get(base, ()))
+                             frequencies=self._modes(base))
             self.parameters.show(base)
             self.scene.show(base)
             self._post()
@@ -197,8 +197,7 @@ class Explorer:
             self.base, self.changes, self.driveline = driveline, {}, driveline
             same = old is not None and ([(type(e), e.name) for e in old.elements()]
                                         == [(type(e), e.name) for e in driveline.elements()])
-            self.about.content = summary.driveline_markdown(driveline,
-                                                            self._frequencies.get(driveline))
+            self.about.content = summary.driveline_markdown(driveline, self._modes(driveline))
             if not same:
                 self._baseline_wanted = None
                 self.view.select_driveline(driveline)

@@ -13,6 +13,7 @@ This package never imports the explorer, viser or plotly.
 from __future__ import annotations
 
 import importlib
+import threading
 from typing import Any
 
 from .errors import Cancelled as Cancelled
@@ -36,10 +37,18 @@ _LAZY = {
 }
 
 
+_import_lock = threading.RLock()
+
+
 def __getattr__(name: str) -> Any:
     if name in _LAZY:
-        module = importlib.import_module(f".{_LAZY[name]}", __name__)
-        return getattr(module, name)
+        # one lock: two threads touching solver.modes and solver.spectrum at once (the
+        # explorer does) must not see a partially initialised submodule
+        with _import_lock:
+            module = importlib.import_module(f".{_LAZY[name]}", __name__)
+            value = getattr(module, name)
+            globals()[name] = value  # later lookups skip __getattr__
+        return value
     raise AttributeError(f"module 'solver' has no attribute {name!r}")
 
 
