@@ -57,6 +57,7 @@ from typing import Any, Iterable
 
 import solver
 from solver.errors import DrivelineError
+from solver.fileformat import value_from_text
 from solver.model import EDGE_TYPES, TORQUE_TYPES, Body, Crank, Driveline, Simulation, Spec
 
 SECTIONS: tuple[str, ...] = ("bodies", "shafts", "springs", "couplings", "gears", "joints", "torques")
@@ -195,7 +196,6 @@ def class_of(section: str, table: dict | None = None) -> type:
 
 _NONE_WORDS = ("", "none", "auto", "null")
 _TRUE_WORDS = ("true", "yes", "on", "1")
-_FALSE_WORDS = ("false", "no", "off", "0")
 
 
 def parse_value(text: Any, info: FieldInfo) -> Any:
@@ -210,29 +210,7 @@ def parse_value(text: Any, info: FieldInfo) -> Any:
         return text
     if s.lower() in _NONE_WORDS and (info.optional or not info.required or s == ""):
         return None
-    if info.kind == "float":
-        try:
-            return float(s)
-        except ValueError:
-            return text
-    if info.kind == "int":
-        try:
-            return int(s)
-        except ValueError:
-            try:
-                return float(s)
-            except ValueError:
-                return text
-    if info.kind == "bool":
-        if s.lower() in _TRUE_WORDS:
-            return True
-        if s.lower() in _FALSE_WORDS:
-            return False
-        return text
-    try:  # arrays and inline tables: TOML syntax
-        return tomllib.loads(f"v = {s}")["v"]
-    except tomllib.TOMLDecodeError:
-        return text
+    return value_from_text(text, info.kind, optional=False)
 
 
 def _short_float(x: float) -> str:

@@ -699,19 +699,25 @@ _FALSE_WORDS = ("false", "no", "off", "0")
 
 
 def _from_text(text: str, f: _Field) -> Any:
-    """Convert a string (CLI ``--set``) to the field's type; leave it alone if impossible,
-    so that validation reports it with the field's allowed values."""
+    return value_from_text(text, f.kind, f.optional)
+
+
+def value_from_text(text: str, kind: str, optional: bool) -> Any:
+    """Convert typed text (CLI ``--set``, the explorer's editor) to a field's type: `kind` is
+    "float", "int", "bool", "str", "choice" or another (TOML syntax: arrays, inline tables);
+    ``none``/``auto`` gives None when the field is `optional`. Text that cannot be converted
+    is returned unchanged, so that validation reports it with the field's allowed values."""
     s = text.strip()
-    if f.kind in ("str", "choice"):
+    if kind in ("str", "choice"):
         return text
-    if f.optional and s.lower() in _NONE_WORDS:
+    if optional and s.lower() in _NONE_WORDS:
         return None
-    if f.kind == "float":
+    if kind == "float":
         try:
             return float(s)
         except ValueError:
             return text
-    if f.kind == "int":
+    if kind == "int":
         try:
             return int(s)
         except ValueError:
@@ -719,7 +725,7 @@ def _from_text(text: str, f: _Field) -> Any:
                 return float(s)
             except ValueError:
                 return text
-    if f.kind == "bool":
+    if kind == "bool":
         if s.lower() in _TRUE_WORDS:
             return True
         if s.lower() in _FALSE_WORDS:
