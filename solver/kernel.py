@@ -372,6 +372,28 @@ def _solve_inplace(jac, rhs, m):
 
 
 @njit(cache=True, inline="always", error_model="numpy")
+def _element_state(k, h, bs, scr, escr, ef, ei):
+    """Evaluate element k at the trial speeds scr[:, W_NEW] (angles by the trapezoid over h)
+    and store its force, elastic force, contact, energy and powers in escr.
+
+    Returns (F, dF/ddelta, dF/ddelta_dot, g_a, g_b) for the cluster's residual and Jacobian."""
+    ia = ei[k, E_A]
+    ib = ei[k, E_B]
+    wa = scr[ia, W_NEW]
+    wb = scr[ib, W_NEW]
+    tha = bs[ia, S_THETA] + 0.5 * h * (bs[ia, S_OMEGA] + wa)
+    thb = bs[ib, S_THETA] + 0.5 * h * (bs[ib, S_OMEGA] + wb)
+    f, fe, fd, fv, ga, gb, ve, dve, ct = element_force(ei[k, E_CODE], ef, k, tha, thb, wa, wb)
+    escr[k, X_F] = f
+    escr[k, X_FE] = fe
+    escr[k, X_CT] = ct
+    escr[k, X_V] = ve
+    escr[k, X_DV] = dve * wa  # parametric power
+    escr[k, X_PD] = (f - fe) * (ga * wa - gb * wb)  # dissipated power
+    return f, fd, fv, ga, gb
+
+
+@njit(cache=True, inline="always", error_model="numpy")
 def _eval_cluster(c, h, bs, scr, resid, jac, escr, bf, bi, ef, ei, tf, ti, tqs, harm,
                   btq, cl, cb_idx, ce_idx):
     """Residual and Jacobian of cluster c at the trial speeds scr[:, W_NEW].
@@ -401,20 +423,10 @@ def _eval_cluster(c, h, bs, scr, resid, jac, escr, bf, bi, ef, ei, tf, ti, tqs, 
         jac[p, p] = a - 0.5 * h * dr1
     for p in range(cl[c, C_E0], cl[c, C_E1]):
         k = ce_idx[p]
+        f, fd, fv, ga, gb = _element_state(k, h, bs, scr, escr, ef, ei)
+        kk = fd * 0.5 * h + fv
         ia = ei[k, E_A]
         ib = ei[k, E_B]
-        wa = scr[ia, W_NEW]
-        wb = scr[ib, W_NEW]
-        tha = bs[ia, S_THETA] + 0.5 * h * (bs[ia, S_OMEGA] + wa)
-        thb = bs[ib, S_THETA] + 0.5 * h * (bs[ib, S_OMEGA] + wb)
-        f, fe, fd, fv, ga, gb, ve, dve, ct = element_force(ei[k, E_CODE], ef, k, tha, thb, wa, wb)
-        escr[k, X_F] = f
-        escr[k, X_FE] = fe
-        escr[k, X_CT] = ct
-        escr[k, X_V] = ve
-        escr[k, X_DV] = dve * wa  # parametric power
-        escr[k, X_PD] = (f - fe) * (ga * wa - gb * wb)  # dissipated power
-        kk = fd * 0.5 * h + fv
         la = bi[ia, B_LOCAL]
         lb = bi[ib, B_LOCAL]
         if la >= 0:
@@ -446,19 +458,9 @@ def _finish_linear(c, h, bs, scr, escr, bf, bi, ef, ei, cl, cb_idx, ce_idx):
                           + scr[i, W_ZW2])
     for p in range(cl[c, C_E0], cl[c, C_E1]):
         k = ce_idx[p]
+        f, _, _, ga, gb = _element_state(k, h, bs, scr, escr, ef, ei)
         ia = ei[k, E_A]
         ib = ei[k, E_B]
-        wa = scr[ia, W_NEW]
-        wb = scr[ib, W_NEW]
-        tha = bs[ia, S_THETA] + 0.5 * h * (bs[ia, S_OMEGA] + wa)
-        thb = bs[ib, S_THETA] + 0.5 * h * (bs[ib, S_OMEGA] + wb)
-        f, fe, _, _, ga, gb, ve, dve, ct = element_force(ei[k, E_CODE], ef, k, tha, thb, wa, wb)
-        escr[k, X_F] = f
-        escr[k, X_FE] = fe
-        escr[k, X_CT] = ct
-        escr[k, X_V] = ve
-        escr[k, X_DV] = dve * wa
-        escr[k, X_PD] = (f - fe) * (ga * wa - gb * wb)
         if bi[ia, B_LOCAL] >= 0:
             scr[ia, W_RNEW] -= ga * f
         if bi[ib, B_LOCAL] >= 0:
@@ -558,17 +560,7 @@ def initialize(bs, ss, escr, bf, bi, sf, si, ef, ei, tf, ti, tab, harm, btq, cl,
     resid = np.zeros(max_cluster)
     jac = np.zeros((max_cluster, max_cluster))
     for k in range(ei.shape[0]):  # every element, also those between fixed bodies
-        ia = ei[k, E_A]
-        ib = ei[k, E_B]
-        wa = bs[ia, S_OMEGA]
-        wb = bs[ib, S_OMEGA]
-        f, fe, _, _, ga, gb, ve, dve, ct = element_force(ei[k, E_CODE], ef, k, bs[ia, S_THETA],
-                                                        bs[ib, S_THETA], wa, wb)
-        escr[k, X_F] = f
-        escr[k, X_CT] = ct
-        escr[k, X_V] = ve
-        escr[k, X_DV] = dve * wa
-        escr[k, X_PD] = (f - fe) * (ga * wa - gb * wb)
+        _element_state(k, 0.0, bs, scr, escr, ef, ei)  # h = 0: the state at t = 0 itself
     tqs = np.zeros((ti.shape[0], 2))
     torque_time(0.0, tf, ti, tab, tqs)
     for c in range(cl.shape[0]):
