@@ -6,7 +6,6 @@ from __future__ import annotations
 import io
 import json
 import math
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -16,21 +15,10 @@ from explorer import export, plots, summary
 from explorer.decimate import min_max
 from explorer.parameters import groups, make_control, nice_ceil, nice_step
 
+from solver.result import GearSummary, Stats  # the fake result returns the real types
+
 ASSETS = Path(__file__).resolve().parent.parent / "assets"
 
-
-@dataclass(frozen=True)
-class Stats:
-    max: float
-    min: float
-    mean: float
-    rms: float
-
-
-@dataclass(frozen=True)
-class GearSummary:
-    impacts: int
-    time_out_of_contact: float
 
 
 class FakeResult:
