@@ -41,6 +41,27 @@ DEFAULT_PRESET = "locomotive"
 PLOTS_PANEL_WIDTH = 560
 CONTROL_PANEL_WIDTH = 380
 
+SLIDER_KEYS_JS = """
+if (!window.__wavetrainSliderKeys) {
+  window.__wavetrainSliderKeys = true;
+  const camera = new Set(["ArrowUp", "ArrowDown", "ArrowLeft", "ArrowRight",
+                          "KeyW", "KeyA", "KeyS", "KeyD", "KeyQ", "KeyE"]);
+  document.documentElement.addEventListener("keydown", (e) => {
+    const t = e.target;
+    if (camera.has(e.code) && t && t.closest && t.closest('[role="slider"]')) e.stopPropagation();
+  });
+}
+"""
+"""Page script: a key pressed on a slider thumb stays with the slider.
+
+viser's keyboard camera controls (arrows, WASD, QE on ``document``) skip only inputs,
+text areas and selects; a Mantine slider thumb is a ``div role="slider"``, so every arrow
+key that moves a slider also rotated the 3D view and made software WebGL render it for
+about 0.7 s (back-to-back 50-200 ms frames), during which the new plot waited. React
+has already handled the key at its root element when this listener (on ``<html>``, one
+level below ``document``) stops it.
+"""
+
 
 def preset_files(directory: Path = ASSETS) -> dict[str, Path]:
     """Preset name (file stem) -> path, for every ``*.toml`` in `directory`, sorted."""
@@ -55,6 +76,22 @@ def natural_frequencies(driveline: Any) -> tuple[float, ...]:
     except Exception:
         return ()
     return tuple(float(f) for f in freqs if math.isfinite(f) and f > 1e-6)
+
+
+def run_in_pages(server: viser.ViserServer, source: str) -> bool:
+    """Run a script in every page of `server`, now and in pages that connect later.
+
+    viser has no public call for it; it sends plotly.js the same way (a persistent
+    ``RunJavascriptMessage``, replayed to each new connection). Returns False (and does
+    nothing) when that internal is not there.
+    """
+    try:
+        from viser import _messages
+
+        server.gui._websock_interface.queue_message(_messages.RunJavascriptMessage(source=source))
+        return True
+    except Exception:
+        return False
 
 
 def without_backlash(driveline: Any) -> Any:
@@ -125,6 +162,8 @@ class Explorer:
                                    brand_color=(31, 95, 191))
         if not self.options.envmap:
             server.scene.configure_environment_map(None)
+        self.slider_keys_script = run_in_pages(server, SLIDER_KEYS_JS)
+        """Whether the slider-key script went out (False: this viser lacks the internal)."""
 
     def _build_gui(self, gui: viser.GuiApi) -> None:
         gui.main_panel.dock_right()

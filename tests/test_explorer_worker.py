@@ -375,3 +375,7 @@ def test_app_pin_and_compare_without_backlash(app):
     assert [g.backlash for g in shown.result.driveline.gears] == [0.30e-3, 0.35e-3]
     assert "baseline peak" in app.view.table.content
     assert app.status.content.startswith("baseline (without backlash) 0.02 s simulated")
+
+
+def test_app_sends_the_slider_key_script(app):
+    assert app.slider_keys_script, "arrow keys on a slider must not also turn the 3D view"

@@ -49,6 +49,27 @@ def test_backlash_slider_changes_the_plotted_torque(page: Page, explorer) -> Non
     assert change > 0.05 * scale, (change, scale)
 
 
+JS_CAMERA = """() => { const c = window.__viserMutable && window.__viserMutable.cameraControl;
+  if (!c) return null; const p = c.camera.position; return [p.x, p.y, p.z]; }"""
+
+
+def test_arrow_keys_on_a_slider_do_not_turn_the_3d_view(page: Page, explorer) -> None:
+    # viser's keyboard camera controls skip inputs but not a slider thumb (a div): without
+    # the explorer's page script every arrow key also turned the view (and made software
+    # WebGL redraw it for ~0.7 s, during which the new plot waited)
+    thumb = slider_thumb(page, explorer.parameters.handles["mesh2.backlash"])
+    before = page.evaluate(JS_CAMERA)
+    assert before is not None
+    value = float(thumb.get_attribute("aria-valuenow"))
+    thumb.focus()
+    thumb.press("ArrowRight")
+    expect(thumb).to_have_attribute("aria-valuenow", f"{value + 0.01:g}")
+    page.wait_for_timeout(400)
+    assert page.evaluate(JS_CAMERA) == before
+    thumb.press("ArrowLeft")
+    expect(thumb).to_have_attribute("aria-valuenow", f"{value:g}")
+
+
 def test_pin_as_baseline_shows_two_traces(page: Page, explorer) -> None:
     page.get_by_role("button", name="Pin as baseline").click()
     for title in ("torque [N m]", "torque spectrum", "angular acceleration"):
