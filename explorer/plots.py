@@ -2,7 +2,9 @@
 
 Every figure uses plain ``Scatter`` traces (``Scattergl`` drops software-WebGL pages to a
 few frames per second) and ``template="none"`` (cheaper to serialise), and every trace is
-decimated to at most ``2 * buckets`` points with :func:`explorer.decimate.min_max`.
+decimated to at most ``2 * buckets`` points with :func:`explorer.decimate.min_max` and sent
+as float32 (plotly.py base64-encodes typed arrays: 4 bytes a value instead of 8, about 12 kB
+instead of 20 kB per 1000-point trace; 7 significant digits are more than a plot shows).
 
 A *baseline* is a second result (the pinned one) drawn under the current one in grey.
 """
@@ -70,7 +72,7 @@ def _figure(traces: Sequence[Trace], *, title: str, xaxis: dict, yaxis: dict,
     about 10x more than building the layout at once)."""
     data = [
         go.Scatter(
-            x=tr.x, y=tr.y, name=tr.name, mode="lines",
+            x=_wire(tr.x), y=_wire(tr.y), name=tr.name, mode="lines",
             line=dict(color=tr.color, width=tr.width), hoverinfo="x+y+name",
         )
         for tr in traces
@@ -90,6 +92,16 @@ def _figure(traces: Sequence[Trace], *, title: str, xaxis: dict, yaxis: dict,
     if meta is not None:
         layout["meta"] = meta
     return go.Figure(data=data, layout=layout)
+
+
+def _wire(v: np.ndarray) -> np.ndarray:
+    """Plot data as sent to the page: float32 where the values fit (finite, in range)."""
+    v = np.asarray(v)
+    if v.dtype == np.float32 or v.size == 0:
+        return v
+    if np.all(np.abs(v[np.isfinite(v)]) < 1e37):
+        return v.astype(np.float32)
+    return v
 
 
 def _time_axis(duration: float | None) -> dict:

@@ -278,3 +278,12 @@ def test_driveline_without_torque_element_gets_placeholder_figures():
         assert "b: angular acceleration" in acceleration.layout.title.text
     finally:
         server.stop()
+
+
+def test_plot_data_is_sent_as_float32():
+    fig = plots.torque_figure(FakeResult(), "mesh2", duration=3.0)
+    data = json.loads(fig.to_json())["data"][0]
+    assert data["x"]["dtype"] == "f4" and data["y"]["dtype"] == "f4"
+    assert max(fig.data[0].y) == pytest.approx(5001.0)
+    big = plots._wire(np.array([0.0, 1e300]))
+    assert big.dtype == np.float64, "values float32 cannot hold stay float64"
