@@ -9,9 +9,17 @@ Threads:
 * viser's callback pool runs the widget callbacks. They validate the change with
   ``Driveline.with_changes`` (cheap) and post a job to the worker; they never simulate.
   ``_edit_lock`` serialises edit + post so the latest posted job holds every change.
-* the :class:`~explorer.worker.SolverWorker` thread runs the newest job in chunks and
-  renders partial results (through :class:`~explorer.views.PlotPanel`, only while its
-  generation is still current).
+* the :class:`~explorer.worker.SolverWorker` thread runs the newest job in chunks (the
+  kernel releases the GIL) and draws the complete result (torque plot first); it hands
+  partial results to
+* the ``plots`` thread, which draws them while the solver goes on (the first one of a
+  change: the torque plot alone, the other plots :data:`REST_DELAY` later), and
+* the ``after-run`` thread, which gives a complete result to the 3D scene once it has
+  stayed the newest for :data:`SCENE_DELAY` (the scene update is slow; not while sliders
+  move).
+
+Everything shown goes through ``SolverWorker.publish_if_current``: only while its
+generation is still the newest.
 """
 
 from __future__ import annotations
@@ -33,13 +41,20 @@ from .panels import ParameterPanel
 from .playback import attach as attach_playback
 from .scene import DrivelineScene
 from .views import PlotPanel
-from .worker import Chunking, RunSpec, SolverWorker
+from .worker import Chunking, LatestOnly, RunSpec, SolverWorker
 
 ASSETS = Path(__file__).resolve().parent.parent / "assets"
 """Directory of the preset driveline files."""
 DEFAULT_PRESET = "locomotive"
 PLOTS_PANEL_WIDTH = 560
 CONTROL_PANEL_WIDTH = 380
+REST_DELAY = 0.1
+"""Seconds from the first torque plot of a change to the other plots (the page draws the
+torque plot alone, then the rest)."""
+SCENE_DELAY = 1.0
+"""Seconds a complete result must stay the newest before the 3D scene takes it: the scene
+update costs 0.1-0.3 s of Python (holding the GIL) and, for a changed driveline, a rebuild
+of the 3D scene in the page (0.3-1 s of software WebGL): not while sliders are moving."""
 
 SLIDER_KEYS_JS = """
 if (!window.__wavetrainSliderKeys) {
@@ -151,6 +166,12 @@ class Explorer:
         self._build_gui(server.gui)
         self.scene = DrivelineScene(server.scene, server)
         self.playback = attach_playback(self)  # 3D animation controls (issue 6)
+        self._plots = LatestOnly(self._show_partial, name="plots")
+        """Draws partial results, so the solver thread goes on computing meanwhile."""
+        self._ended = 0
+        """Newest generation whose job is over (its progress is final)."""
+        self._after_run = LatestOnly(self._after_complete, delay=SCENE_DELAY, name="after-run")
+        """Off the worker thread: the 3D scene and the modal summary of a complete result."""
         self.worker = SolverWorker(solver.Run, self, chunking=self.options.chunking)
         self.load_preset(preset.stem)
         self.editor = EditorPanel(self, self.editor_folder)
@@ -194,7 +215,8 @@ class Explorer:
 
         self.plot_window = gui.add_panel()
         with self.plot_window.add_tab("Plots", viser.Icon.CHART_LINE):
-            self.view = PlotPanel(gui, self._on_selection, flush=self.server.flush)
+            self.view = PlotPanel(gui, self._on_selection, flush=self.server.flush,
+                                  frequencies_of=self._modes)
         with self.plot_window.add_tab("Summary", viser.Icon.TABLE):
             self.view.attach_table(gui.add_markdown("(no result yet)"))
         self.plot_window.dock_left()
@@ -324,26 +346,46 @@ class Explorer:
 
     # -- Sink: called from the worker thread --------------------------------------------------
     def partial(self, generation: int, run: RunSpec, result: Any, fraction: float) -> None:
+        # the worker thread: hand over and go on computing (the newest partial wins)
+        self._plots.submit((generation, run, result, fraction, "auto"))
+
+    def _show_partial(self, item: tuple[int, RunSpec, Any, float, str]) -> None:
+        """Draw a partial result (thread ``plots``): the first one of a change draws the
+        torque plot alone, the other plots follow :data:`REST_DELAY` later."""
+        generation, run, result, fraction, plots = item
+        if not self.worker.is_current(generation):
+            return
         publish = lambda show: self.worker.publish_if_current(generation, show)  # noqa: E731
-        if run.tag == "current" and self.worker.is_current(generation):
+        if run.tag == "current":
+            if plots == "rest":
+                if self.view.rest_pending and self.view.shown.generation == generation:
+                    self.view.update(publish, plots="rest")
+                return
             if self.view.update(publish, driveline=run.driveline, result=result, complete=False,
                                 generation=generation,
                                 frequencies=self._frequencies.get(run.driveline, ())):
                 self._mark_first_shown(generation)
-        self.worker.publish_if_current(generation, lambda: self._progress(fraction))
+                if self.view.rest_pending:  # unless a newer partial is already waiting
+                    self._plots.submit((generation, run, result, fraction, "rest"),
+                                       delay=REST_DELAY, replace=False)
+        # not after the job is over (idle() set it to 100 %): checked under the worker lock
+        self.worker.publish_if_current(
+            generation, lambda: self._progress(fraction) if generation > self._ended else None)
 
     def finished(self, generation: int, run: RunSpec, result: Any) -> None:
         if not self.worker.is_current(generation):
             return
         publish = lambda show: self.worker.publish_if_current(generation, show)  # noqa: E731
         if run.tag == "current":
-            freqs = self._modes(run.driveline)
+            # frequencies None when not known yet: computed after the torque plot is out
+            freqs = self._frequencies.get(run.driveline)
             if self.view.update(publish, driveline=run.driveline, result=result, complete=True,
                                 generation=generation, frequencies=freqs):
                 self._mark_first_shown(generation)
-                self.scene.update(result)  # animate the new result in 3D (issue 6)
-                self.about.content = summary.driveline_markdown(run.driveline, freqs)
                 self._outcome[generation] = self._done_text(generation, run, "")
+                # a preset or a driveline just loaded: no slider is moving, no need to wait
+                delay = 0.0 if run.driveline is self.base else SCENE_DELAY
+                self._after_run.submit((generation, run.driveline, result), delay=delay)
         elif run.tag == "baseline":
             if self.view.update(publish, baseline=result, baseline_label=run.label):
                 self._outcome[generation] = self._done_text(
@@ -352,6 +394,19 @@ class Explorer:
                     if self._baseline_wanted and self._baseline_wanted[1] == run.driveline:
                         self._baseline_wanted = None
 
+    def _after_complete(self, item: tuple[int, Any, Any]) -> None:
+        """The slow part of showing a complete result (thread ``after-run``): the driveline
+        summary with its natural frequencies, and the 3D scene (issue 6). Skipped when a
+        newer request came meanwhile: its own result will be shown instead."""
+        generation, driveline, result = item
+        if not self.worker.is_current(generation):
+            return
+        text = summary.driveline_markdown(driveline, self._modes(driveline))
+        if not self.worker.publish_if_current(generation,
+                                              lambda: setattr(self.about, "content", text)):
+            return
+        self.scene.update(result)  # animate the new result in 3D
+
     def failed(self, generation: int, run: RunSpec | None, error: BaseException) -> None:
         if not self.worker.is_current(generation):
             return
@@ -359,6 +414,7 @@ class Explorer:
         self._outcome[generation] = f"**run failed**, showing the previous result: {error}"
 
     def idle(self, generation: int) -> None:
+        self._ended = max(self._ended, generation)
         text = self._outcome.pop(generation, None)
 
         def done() -> None:
@@ -399,6 +455,15 @@ class Explorer:
             except Exception:
                 pass
 
+    def wait_idle(self, timeout: float = 30.0) -> bool:
+        """Until the worker and the scene update of its last result are done (tests)."""
+        deadline = time.monotonic() + timeout
+        return (self.worker.wait_idle(timeout)
+                and self._plots.wait_idle(max(deadline - time.monotonic(), 0.0))
+                and self._after_run.wait_idle(max(deadline - time.monotonic(), 0.0)))
+
     def stop(self) -> None:
         self.playback.stop()
         self.worker.stop()
+        self._plots.stop()
+        self._after_run.stop()

@@ -2,9 +2,10 @@
 
 :class:`PlotPanel` owns its widgets and turns a displayed result into figures
 (:mod:`explorer.plots`) and the summary table (:mod:`explorer.summary`). It never
-simulates. :meth:`PlotPanel.render` may be called from the worker thread and from viser's
-callback threads; a lock keeps one render at a time so the figures on screen always match
-one (result, selection) pair.
+simulates. :meth:`PlotPanel.render` may be called from the worker thread (final results),
+the explorer's ``plots`` thread (partial results) and viser's callback threads; a lock
+keeps one render at a time so the figures on screen always match one (result, selection)
+pair.
 """
 
 from __future__ import annotations
@@ -38,7 +39,9 @@ class Shown:
         result: the current result (partial while running).
         baseline: the pinned result, or None.
         baseline_label: what the baseline is ("pinned", "without backlash").
-        frequencies: natural frequencies [Hz] of `driveline`, possibly empty.
+        frequencies: natural frequencies [Hz] of `driveline`, possibly empty; None: not
+            known yet, asked from the panel's `frequencies_of` when the spectrum is built
+            (after the torque plot has gone out).
         complete: the result covers the whole run.
         generation: the worker generation of `result` (0: none); written into every
             figure's ``layout.meta`` so tests and the latency benchmark can tell, in the
@@ -49,9 +52,24 @@ class Shown:
     result: Any = None
     baseline: Any = None
     baseline_label: str = ""
-    frequencies: Sequence[float] = field(default_factory=tuple)
+    frequencies: Sequence[float] | None = field(default_factory=tuple)
     complete: bool = False
     generation: int = 0
+
+
+def _t_end(result: Any) -> float:
+    t = getattr(result, "t", None)
+    return float(t[-1]) if t is not None and len(t) else 0.0
+
+
+def _older(new: Shown, old: Shown) -> bool:
+    """`new` (same generation as `old`) is a partial result shorter than the one shown,
+    or the complete one is shown already: displaying it would step back."""
+    if new.result is None or old.result is None or new.result is old.result:
+        return False
+    if new.complete:
+        return False
+    return old.complete or _t_end(new.result) < _t_end(old.result)
 
 
 class PlotPanel:
@@ -62,12 +80,16 @@ class PlotPanel:
         on_selection: called after the user changed what is plotted (re-render).
         flush: sends queued messages now (``server.flush``); called after the first
             figure of a new generation so the browser draws it before the others arrive.
+        frequencies_of: ``driveline -> natural frequencies [Hz]`` for a shown result whose
+            frequencies are None (not computed yet).
     """
 
     def __init__(self, gui: viser.GuiApi, on_selection: Callable[[], None],
-                 flush: Callable[[], None] | None = None) -> None:
+                 flush: Callable[[], None] | None = None,
+                 frequencies_of: Callable[[Any], Sequence[float]] | None = None) -> None:
         self._gui = gui
         self._flush = flush or (lambda: None)
+        self._frequencies_of = frequencies_of
         self._lock = threading.RLock()
         self.shown = Shown()
         self.element = gui.add_dropdown("torque of", ("—",), hint="element whose torque is plotted")
@@ -81,6 +103,9 @@ class PlotPanel:
                                                 aspect=PLOT_ASPECT)
         self._quiet = 0
         self._spectrum_sent = 0.0
+        self._spectrum_generation = -1
+        self.rest_pending = False
+        """The last render drew the torque plot only: the others are still to be sent."""
         for h in (self.element, self.body, self.log_amplitude):
             h.on_update(lambda _ev: None if self._quiet else on_selection())
 
@@ -123,7 +148,8 @@ class PlotPanel:
                 buckets=PLOT_BUCKETS, meta=meta)
             spectrum = lambda: plots.spectrum_figure(  # noqa: E731
                 s.result, element, baseline=s.baseline, log_amplitude=log,
-                natural_frequencies=s.frequencies, buckets=PLOT_BUCKETS, meta=meta)
+                natural_frequencies=self._resolve_frequencies(s), buckets=PLOT_BUCKETS,
+                meta=meta)
         else:
             torque = lambda: plots.empty_figure("torque", "no shaft or spring yet")  # noqa: E731
             spectrum = lambda: plots.empty_figure("spectrum", "no shaft or spring yet")  # noqa: E731
@@ -136,6 +162,16 @@ class PlotPanel:
         return [(self.torque_plot, torque), (self.acceleration_plot, acceleration),
                 (self.spectrum_plot, spectrum)]
 
+    def _resolve_frequencies(self, s: Shown) -> Sequence[float]:
+        """The natural frequencies of `s`, computed now if not known yet (kept in `s`)."""
+        if s.frequencies is None:
+            try:
+                s.frequencies = (tuple(self._frequencies_of(s.driveline))
+                                 if self._frequencies_of else ())
+            except Exception:
+                s.frequencies = ()
+        return s.frequencies
+
     def figures(self, shown: Shown | None = None) -> list[go.Figure]:
         """The figures (torque, spectrum, acceleration) for `shown` (default: what is on
         screen) and the current selection."""
@@ -143,19 +179,27 @@ class PlotPanel:
         return [torque, spectrum, acceleration]
 
     def render(self, shown: Shown, publish: Callable[[Callable[[], None]], bool] | None = None,
-               ) -> bool:
+               plots: str = "auto") -> bool:
         """Build the figures for `shown` and put them on screen, one by one.
 
         The torque plot is built and sent first (it is what the user watches after a
-        change); the others follow as soon as they are built, each only if `shown` is
-        still current. While a run is in progress the spectrum is refreshed at most every
-        :data:`SPECTRUM_INTERVAL` (always for a new generation and for the final result).
+        change), in a message of its own (``flush``) when the generation is new or the
+        result complete. The first partial result of a new generation draws the torque
+        plot only (``plots="auto"``): the page then draws it alone instead of three plots
+        at once; the caller sends the others shortly after (``plots="rest"``, see
+        :attr:`rest_pending`), and every later result draws all of them. While a run is in
+        progress the spectrum is refreshed at most every :data:`SPECTRUM_INTERVAL` (always
+        when it shows another generation, and for the final result).
+
+        A partial result never replaces a longer or complete one of the same generation
+        (a late partial from another thread is dropped).
 
         Args:
             shown: what to display.
             publish: ``publish(show) -> bool`` runs ``show`` only if the result is still
                 current (``SolverWorker.publish_if_current`` bound to a generation); None
-                shows unconditionally.
+                shows unconditionally and redraws every plot (a user action).
+            plots: "auto" (as above), "all", or "rest" (every plot but the torque).
 
         Returns:
             whether the first figure was displayed.
@@ -164,26 +208,40 @@ class PlotPanel:
         publish = publish or (lambda show: (show(), True)[1])
         with self._lock:
             new_generation = shown.generation != self.shown.generation
+            if not publish_all and not new_generation and _older(shown, self.shown):
+                return False
+            if plots == "auto":
+                plots = "torque" if (new_generation and not shown.complete
+                                     and not publish_all) else "all"
             now = time.monotonic()
-            for i, (handle, build) in enumerate(self._builders(shown)):
+            builders = self._builders(shown)
+            if plots == "torque":
+                builders = builders[:1]
+            elif plots == "rest":
+                builders = builders[1:]
+            for i, (handle, build) in enumerate(builders):
+                first = i == 0 and plots != "rest"
                 if not publish(lambda: None):  # superseded: do not build stale figures
                     return i > 0
                 if handle is self.spectrum_plot and shown.result is not None:
-                    if not (new_generation or shown.complete or publish_all
+                    if not (shown.complete or publish_all
+                            or self._spectrum_generation != shown.generation
                             or now - self._spectrum_sent >= SPECTRUM_INTERVAL):
                         continue
                     self._spectrum_sent = now
+                    self._spectrum_generation = shown.generation
                 fig = build()
 
-                def show(handle=handle, fig=fig, first=i == 0) -> None:
+                def show(handle=handle, fig=fig, first=first) -> None:
                     if first:
                         self.shown = shown
                     handle.figure = fig
 
                 if not publish(show):
                     return i > 0
-                if i == 0 and new_generation:
-                    self._flush()
+                if first and (new_generation or shown.complete):
+                    self._flush()  # the torque plot in a message of its own
+            self.rest_pending = plots == "torque" and shown.result is not None
             if shown.complete and shown.result is not None and getattr(self, "table", None):
                 rows = summary.torque_rows(shown.result, shown.driveline)
                 base = (summary.torque_rows(shown.baseline, shown.driveline)
@@ -194,14 +252,14 @@ class PlotPanel:
             return True
 
     def update(self, publish: Callable[[Callable[[], None]], bool] | None = None,
-               **changes: Any) -> bool:
+               plots: str = "auto", **changes: Any) -> bool:
         """Render what is shown with some fields of :class:`Shown` replaced.
 
         The replacement happens under the panel lock, so a baseline pinned from one thread
         and a partial result published from another never overwrite each other.
         """
         with self._lock:
-            return self.render(dataclasses.replace(self.shown, **changes), publish)
+            return self.render(dataclasses.replace(self.shown, **changes), publish, plots)
 
     def rerender(self) -> None:
         """Render what is shown again (after a selection change)."""

@@ -12,6 +12,9 @@ A request is a *job*: one or more runs in order, each with a tag ("current",
 "baseline"), so a pinned "without backlash" baseline and the current run are computed by
 the same single thread. Finished runs are cached by driveline (drivelines are frozen,
 hashable dataclasses), so asking again for a driveline already computed costs nothing.
+
+:class:`LatestOnly` is the same "newest wins" idea for the work that follows a result
+(drawing partial results, the 3D scene): a thread with a one-item mailbox.
 """
 
 from __future__ import annotations
@@ -65,7 +68,7 @@ class Sink(Protocol):
 
 @dataclass
 class Chunking:
-    """How a run is cut into chunks of simulated time.
+    """How a run is cut into chunks of simulated time, and when partial results go out.
 
     Attributes:
         first: simulated time of the first chunk [s] when the speed of the solver on this
@@ -76,15 +79,20 @@ class Chunking:
         target_wall: wall time a chunk should take [s]; chunks after the first are sized
             from the measured speed so a newer request waits at most about this long.
         publish_interval: least wall time between two partial results [s] after the
-            first one (each one rebuilds and sends the plots, and the browser redraws
-            them: a page busy redrawing answers the next slider move late).
+            first one, which follows the first chunk (each one rebuilds and sends the
+            plots, and the browser redraws them: a page busy redrawing answers the next
+            slider move late, and takes CPU from the solver on a small machine).
+        final_soon: no partial result (after the first) when the run is expected to end
+            within this wall time [s]: the complete result follows at once, and a page
+            still drawing the partial one would show it later.
     """
 
-    first: float = 0.05
-    first_wall: float = 0.02
+    first: float = 0.03
+    first_wall: float = 0.008
     largest: float = 0.25
-    target_wall: float = 0.015
+    target_wall: float = 0.008
     publish_interval: float = 0.5
+    final_soon: float = 0.25
 
 
 def _duration_of(run: Any, driveline: Any) -> float:
@@ -253,7 +261,8 @@ class SolverWorker:
         key = str(getattr(spec.driveline, "name", ""))
         speed = self._speed.get(key)
         step = c.first if speed is None else min(c.largest, speed * c.first_wall)
-        last_publish = None
+        published = 0
+        last_publish = 0.0
         while not run.done:
             t0 = time.perf_counter()
             sim0 = run.time
@@ -266,9 +275,94 @@ class SolverWorker:
                 speed = simulated / wall if speed is None else 0.5 * (speed + simulated / wall)
                 self._speed[key] = speed
                 step = min(c.largest, speed * c.target_wall)
+            if run.done:
+                break
             now = time.perf_counter()
-            if not run.done and (last_publish is None or now - last_publish >= c.publish_interval):
+            if published == 0:
+                due = True
+            else:
+                left = (duration - run.time) / speed if speed else float("inf")
+                due = now - last_publish >= c.publish_interval and left > c.final_soon
+            if due:
+                published += 1
                 last_publish = now
                 fraction = (index + min(run.time / duration, 1.0)) / count
                 self._sink.partial(job.generation, spec, run.result(), fraction)
         return run.result()
+
+
+class LatestOnly:
+    """A background thread that calls ``fn(item)`` for the newest item submitted.
+
+    For work that follows a result but must not hold up the next one (the 3D scene of a
+    complete run): :meth:`submit` never waits; an item waits `delay` seconds first and is
+    dropped when a newer one is submitted meanwhile, so a burst of results costs one call.
+    ``fn`` itself checks whether its item is still worth doing (its generation is still
+    the newest). Exceptions in ``fn`` are printed; the thread keeps going.
+    """
+
+    def __init__(self, fn: Callable[[Any], None], *, delay: float = 0.0,
+                 name: str = "latest-only") -> None:
+        self._fn = fn
+        self.delay = delay
+        self._cv = threading.Condition(threading.Lock())
+        self._item: Any = None
+        self._has_item = False
+        self._due = 0.0
+        self._busy = False
+        self._stopping = False
+        self._thread = threading.Thread(target=self._loop, name=name, daemon=True)
+        self._thread.start()
+
+    def submit(self, item: Any, delay: float | None = None, *, replace: bool = True) -> None:
+        """Replace what is waiting by `item`, due in `delay` s (default: the thread's).
+
+        With ``replace=False`` an item already waiting is kept and `item` dropped.
+        """
+        with self._cv:
+            if self._has_item and not replace:
+                return
+            self._item, self._has_item = item, True
+            self._due = time.monotonic() + (self.delay if delay is None else delay)
+            self._cv.notify_all()
+
+    def wait_idle(self, timeout: float = 30.0) -> bool:
+        """Block until nothing is waiting or running."""
+        deadline = time.monotonic() + timeout
+        with self._cv:
+            while self._busy or self._has_item:
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    return False
+                self._cv.wait(left)
+            return True
+
+    def stop(self, timeout: float = 5.0) -> None:
+        with self._cv:
+            self._stopping = True
+            self._cv.notify_all()
+        self._thread.join(timeout)
+
+    def _loop(self) -> None:
+        while True:
+            with self._cv:
+                while not self._stopping:
+                    if self._has_item:
+                        left = self._due - time.monotonic()
+                        if left <= 0:
+                            break
+                        self._cv.wait(left)
+                    else:
+                        self._busy = False
+                        self._cv.notify_all()
+                        self._cv.wait()
+                if self._stopping:
+                    self._busy = False
+                    self._cv.notify_all()
+                    return
+                item, self._item, self._has_item = self._item, None, False
+                self._busy = True
+            try:
+                self._fn(item)
+            except BaseException:
+                traceback.print_exc()

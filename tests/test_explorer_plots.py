@@ -287,3 +287,117 @@ def test_plot_data_is_sent_as_float32():
     assert max(fig.data[0].y) == pytest.approx(5001.0)
     big = plots._wire(np.array([0.0, 1e300]))
     assert big.dtype == np.float64, "values float32 cannot hold stay float64"
+
+
+# -- the plot panel: what is drawn, in which order ------------------------------------------
+
+
+class RecordingHandle:
+    """Stands in for a plot handle: records every figure assigned to it."""
+
+    def __init__(self, name: str, log: list) -> None:
+        self.name, self._log, self._figure = name, log, None
+
+    @property
+    def figure(self):
+        return self._figure
+
+    @figure.setter
+    def figure(self, fig):
+        self._figure = fig
+        self._log.append((self.name, dict(fig.layout.meta or {})))
+
+
+@pytest.fixture(scope="module")
+def loco_results():
+    """A short locomotive run: two partial results and the complete one."""
+    solver = pytest.importorskip("solver")
+    d = solver.load(ASSETS / "locomotive.toml").with_changes({"simulation.duration": 0.2})
+    run = solver.Run(d)
+    run.advance(0.05)
+    first = run.result()
+    run.advance(0.05)
+    second = run.result()
+    run.advance()
+    return d, first, second, run.result()
+
+
+@pytest.fixture()
+def panel(loco_results):
+    import viser
+
+    from explorer.views import PlotPanel
+
+    server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
+    asked = []
+
+    def frequencies_of(driveline):
+        asked.append(list(log))  # what had been sent when the frequencies were needed
+        return (13.9, 98.7)
+
+    log: list = []
+    p = PlotPanel(server.gui, lambda: None, flush=lambda: log.append(("flush", {})),
+                  frequencies_of=frequencies_of)
+    p.attach_table(server.gui.add_markdown(""))
+    p.select_driveline(loco_results[0])
+    p.torque_plot = RecordingHandle("torque", log)
+    p.acceleration_plot = RecordingHandle("acceleration", log)
+    p.spectrum_plot = RecordingHandle("spectrum", log)
+    p.log, p.asked = log, asked
+    yield p
+    server.stop()
+
+
+def _publish(show):
+    show()
+    return True
+
+
+def test_first_partial_of_a_change_draws_the_torque_alone(panel, loco_results):
+    d, first, second, _ = loco_results
+    assert panel.update(_publish, driveline=d, result=first, complete=False, generation=1)
+    assert panel.log == [("torque", {"generation": 1, "complete": False,
+                                     "t_end": pytest.approx(float(first.t[-1]))}),
+                         ("flush", {})], "the torque plot alone, sent at once"
+    assert panel.rest_pending and panel.shown.result is first
+    panel.log.clear()
+    panel.update(_publish, plots="rest")
+    assert [name for name, _ in panel.log] == ["acceleration", "spectrum"]
+    assert not panel.rest_pending
+    panel.log.clear()
+    panel.update(_publish, result=second, complete=False, generation=1)
+    # same generation: torque and acceleration; the spectrum waits for SPECTRUM_INTERVAL
+    assert [name for name, _ in panel.log] == ["torque", "acceleration"]
+
+
+def test_complete_result_torque_first_in_its_own_message_then_the_rest(panel, loco_results):
+    d, first, _, full = loco_results
+    panel.update(_publish, driveline=d, result=first, complete=False, generation=1)
+    panel.log.clear()
+    assert panel.update(_publish, result=full, complete=True, generation=1, frequencies=None)
+    assert [name for name, _ in panel.log] == ["torque", "flush", "acceleration", "spectrum"]
+    assert panel.asked == [panel.log[:3]], "natural frequencies computed after the torque went out"
+    assert panel.shown.frequencies == (13.9, 98.7)
+    assert "peak" in panel.table.content
+
+
+def test_a_late_partial_never_replaces_a_longer_or_complete_result(panel, loco_results):
+    d, first, second, full = loco_results
+    panel.update(_publish, driveline=d, result=second, complete=False, generation=3)
+    panel.log.clear()
+    assert not panel.update(_publish, result=first, complete=False, generation=3)
+    assert panel.log == [] and panel.shown.result is second
+    panel.update(_publish, result=full, complete=True, generation=3)
+    panel.log.clear()
+    assert not panel.update(_publish, result=second, complete=False, generation=3)
+    assert panel.log == [] and panel.shown.complete
+    # a newer generation is always drawn
+    assert panel.update(_publish, result=first, complete=False, generation=4)
+    assert panel.shown.generation == 4
+
+
+def test_a_superseded_result_is_not_drawn(panel, loco_results):
+    d, first, _, _ = loco_results
+    assert not panel.update(lambda show: False, driveline=d, result=first, complete=False,
+                            generation=7)
+    assert panel.log == [] and panel.shown.generation != 7

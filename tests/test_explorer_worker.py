@@ -107,7 +107,8 @@ def worker(made):
         return run
 
     w = SolverWorker(make_run, sink, chunking=Chunking(first=0.05, first_wall=0.005, largest=0.1,
-                                                     target_wall=0.005, publish_interval=0.0))
+                                                     target_wall=0.005, publish_interval=0.0,
+                                                     final_soon=0.0))
     sink.worker = w
     yield w, sink
     w.stop()
@@ -279,6 +280,102 @@ def test_sink_bug_does_not_kill_worker(made):
         w.stop()
 
 
+def _timed_sink_worker(chunking):
+    sink = RecordingSink()
+    times = []
+    original = sink.partial
+
+    def partial(generation, run, result, fraction):
+        times.append(time.perf_counter())
+        original(generation, run, result, fraction)
+
+    sink.partial = partial
+    made = []
+
+    def make_run(d):
+        made.append(FakeRun(d))
+        return made[-1]
+
+    w = SolverWorker(make_run, sink, chunking=chunking)
+    sink.worker = w
+    return w, sink, times, made
+
+
+def test_first_partial_after_the_first_chunk_then_at_most_every_interval():
+    w, sink, times, made = _timed_sink_worker(Chunking(
+        first=0.02, first_wall=0.005, largest=0.05, target_wall=0.005, publish_interval=0.1,
+        final_soon=0.0))
+    FakeRun.wall_per_second = 0.5  # a run of 1 s takes 0.5 s
+    try:
+        w.post([RunSpec("current", FakeDriveline("a"))])
+        assert w.wait_idle(5)
+    finally:
+        FakeRun.wall_per_second = 0.05
+        w.stop()
+    first = sink.of("partial")[0]
+    assert first[3] == ("result", "a", pytest.approx(0.02)), "published right after chunk 1"
+    assert 3 <= len(times) <= 6
+    assert min(b - a for a, b in zip(times, times[1:])) >= 0.1 - 1e-3
+
+
+def test_no_partial_result_just_before_the_end():
+    # the run should end within final_soon: only the first partial, then the final result
+    w, sink, times, made = _timed_sink_worker(Chunking(
+        first=0.02, first_wall=0.005, largest=0.05, target_wall=0.005, publish_interval=0.01,
+        final_soon=10.0))
+    FakeRun.wall_per_second = 0.2
+    try:
+        w.post([RunSpec("current", FakeDriveline("a"))])
+        assert w.wait_idle(5)
+    finally:
+        FakeRun.wall_per_second = 0.05
+        w.stop()
+    assert len(sink.of("partial")) == 1
+    assert len(made[0].chunks) > 5 and sink.of("finished")
+
+
+def test_latest_only_runs_the_newest_item_after_its_delay():
+    from explorer.worker import LatestOnly
+
+    got = []
+    lo = LatestOnly(lambda item: got.append((item, time.monotonic())), delay=0.1)
+    try:
+        t0 = time.monotonic()
+        for i in range(5):
+            lo.submit(i)
+            time.sleep(0.01)
+        assert lo.wait_idle(2)
+        assert [g for g, _ in got] == [4], "a burst collapses to its newest item"
+        assert got[0][1] - t0 >= 0.14, "the newest item waited its own delay"
+        lo.submit("now", delay=0.0)
+        assert lo.wait_idle(2) and got[-1][0] == "now"
+        lo.submit("waiting")
+        lo.submit("later", replace=False)  # does not push out what is waiting
+        assert lo.wait_idle(2) and got[-1][0] == "waiting"
+    finally:
+        lo.stop()
+
+
+def test_latest_only_survives_an_exception():
+    from explorer.worker import LatestOnly
+
+    got = []
+
+    def fn(item):
+        if item == "bad":
+            raise RuntimeError("bug")
+        got.append(item)
+
+    lo = LatestOnly(fn)
+    try:
+        lo.submit("bad")
+        assert lo.wait_idle(2)
+        lo.submit("good")
+        assert lo.wait_idle(2) and got == ["good"]
+    finally:
+        lo.stop()
+
+
 # -- the worker inside the app (real solver, real viser server, no browser) ------------------
 
 ASSETS = __import__("pathlib").Path(__file__).resolve().parent.parent / "assets"
@@ -309,7 +406,8 @@ def app():
     try:
         a = Explorer(server, ASSETS / "two_disk_shaft.toml")
         a.client = client
-        assert a.worker.wait_idle(120)
+        a._after_run.delay = 0.0  # the 3D scene at once (SCENE_DELAY is for moving sliders)
+        assert a.wait_idle(120)
         yield a
         a.stop()
     finally:
@@ -379,3 +477,40 @@ def test_app_pin_and_compare_without_backlash(app):
 
 def test_app_sends_the_slider_key_script(app):
     assert app.slider_keys_script, "arrow keys on a slider must not also turn the 3D view"
+
+
+def test_app_scene_takes_only_a_result_that_stays_newest(app, monkeypatch):
+    shown = []
+    monkeypatch.setattr(app.scene, "update", lambda result: shown.append(result))
+    app._after_run.delay = 0.3
+    assert app.set_parameter("simulation.duration", 0.02)
+    assert app.worker.wait_idle(60)
+    first = app.view.shown.result
+    assert app.set_parameter("simulation.duration", 0.03)  # within the delay: supersedes
+    assert app.wait_idle(60)
+    assert shown == [app.view.shown.result] and shown[0] is not first
+    assert shown[0].driveline.simulation.duration == 0.03
+
+
+def test_app_partial_results_do_not_hold_up_the_solver(app, monkeypatch):
+    # drawing a partial result takes long: the worker goes on computing meanwhile
+    update = app.view.update
+    slept = []
+
+    def slow_update(*args, **kwargs):
+        if kwargs.get("complete") is False:
+            slept.append(kwargs["result"].t[-1])
+            time.sleep(0.5)
+        return update(*args, **kwargs)
+
+    monkeypatch.setattr(app.view, "update", slow_update)
+    monkeypatch.setattr(app.worker.chunking, "largest", 0.005)  # 10 chunks
+    started = time.perf_counter()
+    assert app.set_parameter("simulation.duration", 0.05)
+    assert app.worker.wait_idle(60)
+    worker_done = time.perf_counter() - started
+    assert app.wait_idle(60)
+    assert slept, "a partial result was drawn"
+    assert worker_done < 0.5, worker_done
+    assert app.view.shown.complete and app.view.shown.driveline.simulation.duration == 0.05
+    assert app.progress.value == 100.0 and "done after" in app.status.content
