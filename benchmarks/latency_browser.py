@@ -170,9 +170,10 @@ class ServerProbe:
             advance = run.advance
 
             def timed_advance(seconds=None):
-                a, s0 = 1e3 * time.time(), run.time
+                a, s0, c0 = 1e3 * time.time(), run.time, time.thread_time()
                 advance(seconds)
-                events.append(("chunk", a, 1e3 * time.time(), s0, run.time, run.done))
+                events.append(("chunk", a, 1e3 * time.time(), s0, run.time, run.done,
+                               1e3 * (time.thread_time() - c0)))
 
             run.advance = timed_advance
             return run
@@ -197,6 +198,23 @@ class ServerProbe:
 
     def of(self, kind: str, lo: float = -1e300, hi: float = 1e300) -> list[tuple]:
         return [e for e in self.events if e[0] == kind and lo <= e[1] < hi]
+
+
+def _cpu_times() -> tuple[float, float] | None:
+    """(busy, total) jiffies of the whole machine (/proc/stat), None where unreadable."""
+    try:
+        v = [int(x) for x in Path("/proc/stat").read_text().split("\n", 1)[0].split()[1:]]
+    except (OSError, ValueError):
+        return None
+    return float(sum(v) - v[3] - v[4]), float(sum(v))
+
+
+def _busy_cores(a, b) -> float | None:
+    """Cores busy on average between two :func:`_cpu_times` (every process, also other
+    users' on a shared machine)."""
+    if a is None or b is None or b[1] <= a[1]:
+        return None
+    return round((os.cpu_count() or 1) * (b[0] - a[0]) / (b[1] - a[1]), 2)
 
 
 def _overlap(intervals, lo: float, hi: float) -> float:
@@ -261,6 +279,7 @@ def full_breakdown(probe: ServerProbe, lat: dict, key: float, drawn: float) -> d
         "key->callback_ms": callback - key,
         "run construction_ms": runs[-1][2] - runs[-1][1],
         "kernel_s": sum(c[2] - c[1] for c in chunks) / 1e3,
+        "kernel CPU_s": sum(c[6] for c in chunks) / 1e3,
         "chunks": len(chunks),
         "between chunks_s": ((done[0][2] if done else drawn) - chunks[0][1]) / 1e3
                             - sum(c[2] - c[1] for c in chunks) / 1e3 if chunks else None,
@@ -330,6 +349,7 @@ def main() -> None:
         sys.exit("the preset has no mesh2 backlash slider")
     probe = ServerProbe(app)
     marks: list[tuple[float, float, int, bool]] = []  # key, drawn, generation, last
+    machine_busy = None
     lat: dict = {}
     try:
         with sync_playwright() as p:
@@ -355,10 +375,14 @@ def main() -> None:
                 thumb.press("ArrowLeft" if args.alternate and i % 2 else "ArrowRight")
                 page.wait_for_function(f"() => window.__lat.keys.length > {n_keys}")
                 key_t = page.evaluate(f"() => window.__lat.keys[{n_keys}]")
+                if last:
+                    cpu0 = _cpu_times()
                 timeout = args.full_timeout * 1000 if last else 30_000
                 drawn = page.wait_for_function(JS_FIRST_NEWER, arg=[gen, last], timeout=timeout,
                                                polling="raf").json_value()
                 marks.append((key_t, drawn, app.worker.generation, last))
+                if last:
+                    machine_busy = _busy_cores(cpu0, _cpu_times())
                 what = "complete run" if last else "first plot"
                 print(f"change {i + 1:2d}: {drawn - key_t:6.0f} ms to the {what} in the page",
                       flush=True)
@@ -377,6 +401,8 @@ def main() -> None:
         end = marks[k + 1][0] if k + 1 < len(marks) else drawn
         if last:
             full = full_breakdown(probe, lat, key_t, drawn)
+            if machine_busy is not None:
+                full["machine busy_cores"] = machine_busy
         else:
             rows.append(change_breakdown(probe, lat, key_t, drawn, gen, end))
     latencies = [r["total"] / 1e3 for r in rows]
