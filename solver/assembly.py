@@ -230,29 +230,60 @@ class Assembly:
     cl_linear: np.ndarray  # int8: one Newton step is exact
     local_idx: np.ndarray  # body -> index among the free bodies of its cluster, -1 if fixed
     max_cluster: int
+    cluster_of: np.ndarray  # body -> its cluster
+    sh_back: np.ndarray  # the arriving wave's first sample lies sh_back steps back
+    sh_weights: np.ndarray  # (ns, 4) its weights on 4 consecutive samples
+    el_lin: np.ndarray  # (ne, 6) k, c, g_a, g_b, torque scale, gear flag (kernel L_*)
+    block: int  # steps a cluster may run ahead of the others (block_steps)
 
     def packed(self) -> tuple:
         """The model arrays in the packed layout of :mod:`solver.kernel` (column constants
-        there): bf, bi, sf, si, ef, ei, tf, ti, tab, harm, btq, cl, cb_idx, ce_idx.
+        there): bf, bi, sf, si, ef, ei, lel, tf, ti, tab, harm, btq, cl, cb_idx, ce_idx, eni,
+        enf.
 
         Linear clusters' inverse Jacobians take sum(m_c^2) floats at cl[:, C_INV_OFF]
-        (filled by kernel.prepare_linear)."""
+        (filled by kernel.prepare_linear). Shaft ends are sorted by cluster."""
         nb, ns = len(self.inertia), len(self.sh_z)
+        mconst = np.zeros(nb)  # the constant external torques on each body [N m]
+        for k in range(len(self.tq_code)):
+            if self.tq_code[k] == TQ_CONSTANT:
+                mconst[self.tq_body[k]] += self.tq_par[k, 0]
         bf = np.column_stack([self.inertia, self.damping, self.zsum, self.etaz,
                               self.crank[:, 0], self.crank[:, 1], self.crank[:, 2],
-                              self.crank[:, 3]]).reshape(nb, 8)
+                              self.crank[:, 3], 1.0 / (self.inertia + self.etaz),
+                              mconst]).reshape(nb, 10)
         bi = np.column_stack([self.fixed.astype(np.int64), self.local_idx,
                               self.body_tq_ptr[:-1], self.body_tq_ptr[1:]]).reshape(nb, 4)
-        # fixed read positions behind the newest sample: mid-span (n - delay/2, statistics
-        # and output) and n + 1 - delay (linear interpolation of delays below 2 steps), as
-        # (k, mu): the value at index n - k + mu
+        # mid-span (n - delay/2: statistics and output) as (k, mu): the value at n - k + mu
         mid = 0.5 * self.sh_delay
         mid_k = np.ceil(mid)
-        lin_k = np.ceil(self.sh_delay)
-        sf = np.column_stack([self.sh_z, self.sh_eta, self.sh_delay, self.sh_lagrange,
-                              mid_k - mid, lin_k - self.sh_delay]).reshape(ns, 9)
-        si = np.column_stack([self.sh_left, self.sh_right, self.sh_buf_off, self.sh_buf_len,
-                              self.sh_base, mid_k, lin_k - 1]).reshape(ns, 7).astype(np.int64)
+        mid_mu = mid_k - mid
+        # shaft ends: the left end (side 0) reads the v ring and writes the u ring
+        ncl = len(self.cl_linear)
+        ends = []
+        for j in range(ns):
+            for side, body in ((0, self.sh_left[j]), (1, self.sh_right[j])):
+                ends.append((int(self.cluster_of[body]), j, side, int(body)))
+        ends.sort()
+        eni = np.zeros((len(ends), 8), np.int64)
+        enf = np.zeros((len(ends), 6))
+        end_left = np.zeros(ns, np.int64)
+        n_ptr = np.zeros(ncl + 1, np.int64)
+        for p, (c, j, side, body) in enumerate(ends):
+            uoff, ln = self.sh_buf_off[j], self.sh_buf_len[j]
+            voff = uoff + 2 * ln
+            local = nb if self.fixed[body] else body  # its row of the kernel's wb
+            eni[p] = (body, j, side, voff if side == 0 else uoff, uoff if side == 0 else voff,
+                      ln, self.sh_back[j], local)
+            enf[p, :2] = (self.sh_z[j], self.sh_eta[j] * self.sh_z[j])
+            enf[p, 2:] = self.sh_weights[j]
+            n_ptr[c + 1] += 1
+            if side == 0:
+                end_left[j] = p
+        n_ptr = np.cumsum(n_ptr)
+        sf = np.column_stack([self.sh_z, self.sh_delay, 1.0 - mid_mu, mid_mu]).reshape(ns, 4)
+        si = np.column_stack([self.sh_buf_off, self.sh_buf_off + 2 * self.sh_buf_len,
+                              self.sh_buf_len, mid_k, end_left]).reshape(ns, 5).astype(np.int64)
         ne, nt = len(self.el_code), len(self.tq_code)
         ei = np.column_stack([self.el_code, self.el_a, self.el_b]).reshape(ne, 3).astype(np.int64)
         # engine harmonics whose orders are multiples k * base of one base order (k <= 64)
@@ -286,24 +317,61 @@ class Assembly:
         harm = np.column_stack([self.harm_q, self.harm_a]).reshape(-1, 2)
         if dense:
             harm = np.vstack([harm, np.array(dense, float)])
-        ncl = len(self.cl_linear)
         m = np.diff(self.cl_body_ptr)
         inv_off = np.concatenate([[0], np.cumsum(m * m)[:-1]]) if ncl else m
+        # kinds (kernel KIND_*): one free body without elements, or two free bodies and one
+        # element, linear with constant external torques, are solved in registers
         n_el = np.diff(self.cl_el_ptr)
-        simple = (self.cl_linear == 1) & (m == 1) & (n_el == 0)
+        simple = np.zeros(ncl, np.int64)
+
+        def constant_torques(i: int) -> bool:
+            tqs = self.body_tq_idx[self.body_tq_ptr[i]:self.body_tq_ptr[i + 1]]
+            return all(self.tq_code[k] == TQ_CONSTANT for k in tqs)
+
+        for c in range(ncl):
+            if self.cl_linear[c] != 1:
+                continue
+            bodies = self.cl_body_idx[self.cl_body_ptr[c]:self.cl_body_ptr[c + 1]]
+            if not all(constant_torques(i) for i in bodies):
+                continue
+            if m[c] == 1 and n_el[c] == 0:
+                simple[c] = 1
+            elif m[c] == 2 and n_el[c] == 1:
+                k = self.cl_el_idx[self.cl_el_ptr[c]]
+                if not (self.fixed[self.el_a[k]] or self.fixed[self.el_b[k]]):
+                    simple[c] = 2
         cl = np.column_stack([self.cl_body_ptr[:-1], self.cl_body_ptr[1:], self.cl_el_ptr[:-1],
-                              self.cl_el_ptr[1:], self.cl_linear, inv_off,
-                              simple]).reshape(ncl, 7).astype(np.int64)
+                              self.cl_el_ptr[1:], self.cl_linear, inv_off, n_ptr[:-1],
+                              n_ptr[1:], simple]).reshape(ncl, 9).astype(np.int64)
         c = np.ascontiguousarray
-        return (c(bf), c(bi), c(sf), c(si), c(self.el_par), c(ei), c(tf), c(ti),
-                c(tab), c(harm), c(self.body_tq_idx), c(cl), c(self.cl_body_idx),
-                c(self.cl_el_idx))
+        return (c(bf), c(bi), c(sf), c(si), c(self.el_par), c(ei), c(self.el_lin), c(tf),
+                c(ti), c(tab), c(harm), c(self.body_tq_idx), c(cl), c(self.cl_body_idx),
+                c(self.cl_el_idx), c(eni), c(enf))
 
     @property
     def names(self):
         d = self.driveline
         return ([b.name for b in d.bodies], [s.name for s in d.shafts],
                 [e.name for e in d.massless()])
+
+
+MAX_BLOCK = 64
+
+
+def block_steps(back: np.ndarray, weights: np.ndarray) -> int:
+    """Steps every cluster may advance on its own (the kernel's time block).
+
+    A shaft end reads at step s the samples s - back .. s - back + 3 (weights); the newest
+    with a non-zero weight must have been written before the block began at n, for every s
+    in the block n .. n + K - 1: K <= back - r + 1 (r: the newest weighted sample's index).
+    The shortest shaft sets it (8 steps per transit give K >= 6); at least 1, at most
+    MAX_BLOCK.
+    """
+    k = MAX_BLOCK
+    for j in range(len(back)):
+        r = max(q for q in range(4) if weights[j, q] != 0.0) if np.any(weights[j]) else 0
+        k = min(k, int(back[j]) - r + 1)
+    return max(1, k)
 
 
 def clusters(d: Driveline) -> list[list[int]]:
@@ -360,8 +428,6 @@ def assemble(d: Driveline, steps: Steps) -> Assembly:
             f"time_step = {dt:g} s exceeds the transit time of shaft '{d.shafts[j].name}' "
             f"({d.shafts[j].transit_time:.6g} s); the largest allowed step is "
             f"{d.shafts[j].transit_time:.6g} s", element="simulation", field="time_step")
-    buf_len = (np.floor(delay).astype(np.int64) + 3) if ns else np.zeros(0, np.int64)
-    buf_off = np.concatenate([[0], np.cumsum(buf_len)[:-1]]).astype(np.int64) if ns else buf_len
     # delay = D_int + frac: read at i0 + mu with i0 = n - base (see kernel, step 1)
     d_int = np.floor(delay)
     frac = delay - d_int
@@ -372,6 +438,19 @@ def assemble(d: Driveline, steps: Steps) -> Assembly:
     sh_lagrange = np.column_stack([-mu * (mu - 1) * (mu - 2) / 6, (mu + 1) * (mu - 1) * (mu - 2) / 2,
                                    -(mu + 1) * mu * (mu - 2) / 2, (mu + 1) * mu * (mu - 1) / 6])
     sh_lagrange = sh_lagrange.reshape(ns, 4)
+    # the arriving wave as weights of 4 consecutive samples, the first sh_back steps back:
+    # Lagrange at n - base + mu, or linear interpolation at n + 1 - delay (delays < 2 steps)
+    lin_k = np.ceil(delay)
+    lin_mu = lin_k - delay
+    sh_back = np.where(sh_base >= 0, sh_base + 1, lin_k - 1).astype(np.int64)
+    lin_w = np.column_stack([1.0 - lin_mu, lin_mu, np.zeros(ns), np.zeros(ns)]).reshape(ns, 4)
+    sh_weights = np.where((sh_base >= 0)[:, None], sh_lagrange, lin_w)
+    block = block_steps(sh_back, sh_weights)
+    # each ring holds the samples a block still reads: delay + block + a margin
+    buf_len = (np.floor(delay).astype(np.int64) + block + 4) if ns else np.zeros(0, np.int64)
+    # u ring then v ring of each shaft, each stored twice in a row (2 * buf_len)
+    buf_off = (np.concatenate([[0], np.cumsum(4 * buf_len)[:-1]]).astype(np.int64) if ns
+               else buf_len)
     zsum = np.zeros(nb)
     etaz = np.zeros(nb)
     sh_u0 = np.zeros(ns)
@@ -505,6 +584,16 @@ def assemble(d: Driveline, steps: Steps) -> Assembly:
         lin = lin and not any(crank[i, 3] > 0 or torque_nonlinear[i] for i in g)
         cl_linear.append(1 if lin else 0)
     max_cluster = max([cl_body_ptr[c + 1] - cl_body_ptr[c] for c in range(len(groups))] + [1])
+    # linear element constants (k, c, g_a, g_b) for the linear clusters' closed-form step,
+    # the torque signal's scale (gears: base_radius_from) and the gear flag (2: backlash)
+    el_lin = np.zeros((ne, 6))
+    for k, e in enumerate(massless):
+        p = el_par[k]
+        if el_code[k] == EL_GEAR:
+            el_lin[k] = (p[0], p[5], p[6], p[7], p[6], 2.0 if p[4] > 0 else 1.0)
+        else:
+            el_lin[k] = (p[1] if el_code[k] == EL_CARDAN else p[0],
+                         p[2] if el_code[k] == EL_CARDAN else p[1], 1.0, 1.0, 1.0, 0.0)
 
     return Assembly(
         driveline=d, steps=steps,
@@ -522,4 +611,6 @@ def assemble(d: Driveline, steps: Steps) -> Assembly:
         cl_body_ptr=np.array(cl_body_ptr, np.int64), cl_body_idx=np.array(cl_body_idx, np.int64),
         cl_el_ptr=np.array(cl_el_ptr, np.int64), cl_el_idx=np.array(cl_el_idx, np.int64),
         cl_linear=np.array(cl_linear, np.int8), local_idx=local_idx, max_cluster=max_cluster,
+        cluster_of=cluster_of, sh_back=sh_back, sh_weights=sh_weights, el_lin=el_lin,
+        block=block,
     )

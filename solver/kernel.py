@@ -1,39 +1,43 @@
 """The wave-method time loop (numba, ``cache=True``). Plain SI arrays in, no Python inside.
 
-One step t_n -> t_{n+1} (wave-method.md §2-§5):
+One step t_n -> t_{n+1} (wave-method.md §2-§5), for every cluster (bodies tied by massless
+elements; a body without elements is a cluster of its own):
 
-1. every shaft end takes the wave arriving at t_{n+1} from the other end's delay line
+1. every shaft end at the cluster takes the wave arriving at t_{n+1} from its delay line
    (delay tau = l/a, read between steps by centred 4-point Lagrange interpolation, which is
-   passive, |H| <= 1, and adds a numerical damping of order (Omega dt)^4); it acts on its body as a radiation damper Z plus a
-   known forcing 2 Z w_in, and the end damping eta adds the increment
+   passive, |H| <= 1, and adds a numerical damping of order (Omega dt)^4; delays below two
+   steps by linear interpolation); it acts on its body as a radiation damper Z plus a known
+   forcing 2 Z w_in, and the end damping eta adds the increment
    eta Z [(omega+ - omega) - 2 (w_in+ - w_in)];
-2. every cluster (bodies tied by massless elements) is advanced by the trapezoidal rule,
-   Newton on the cluster's new speeds with an analytic Jacobian; clusters are independent
-   within a step because the waves decouple them;
-3. every shaft end emits its departing wave u_out = omega - w_in into its delay line.
+2. the cluster is advanced by the trapezoidal rule: a linear cluster in closed form by its
+   inverse Jacobian (precomputed for the run's dt, prepare_linear), the others by Newton on
+   the new speeds with an analytic Jacobian;
+3. every shaft end at the cluster emits its departing wave u_out = omega - w_in.
 
 Residual of a free body i (h = dt):
     (I(theta_bar) + sum eta Z)(w+ - w) - 2 sum eta Z (w_in+ - w_in) - h/2 (R_n + R_{n+1}) = 0
     R = M(t, theta, w) - d w - 1/2 I'(theta) w^2 - sum Z (w - 2 w_in) + sum element torques
 
-Speed notes. Arrays are packed (column constants below) so that every call has fewer than 30
-arguments: CPython compiles longer calls as ``f(*args)``, which numba cannot inline. The time
-loop is compiled without numba's reference counting (``_nrt=False``; it allocates nothing:
-scratch arrays come from the caller) and with ``error_model="numpy"`` (no zero-division
-checks); the two together made a step about 10 x cheaper.
+Time blocks. A wave needs at least one transit time (>= `block` + 2 steps, see
+assembly.block_steps) to cross a shaft, so every cluster can be advanced `block` steps on its
+own before the others: the waves it reads in those steps left the far ends before the block
+began. advance() therefore, per block: reads the arriving waves of every shaft end for all
+steps of the block (one vectorisable pass), advances cluster 0 for the block, then cluster 1,
+..., writes the departing waves of every shaft end, and does the shafts' own bookkeeping
+(mid-span torque, statistics, stored energy). Two cluster kinds run with their whole state in
+registers: one free body with constant torques and no element (KIND_SIMPLE), and two free
+bodies joined by one linear element (KIND_PAIR) -- the links of a chain of shafts, springs
+and linear couplings. Results do not depend on the block length (each cluster does the same
+arithmetic in the same order; energy sums are kept per cluster and added in cluster order), so
+a run advanced in chunks is bit-for-bit the same run.
 
-Further (results equal to the earlier kernel up to floating-point reassociation,
-tests/test_kernel_equivalence.py): a linear cluster (cl[c, C_LINEAR]) takes ONE residual
-evaluation, its step by the inverse Jacobian precomputed for the run's dt (prepare_linear),
-then R(t1) and the element forces at the result (_finish_linear); a lone linear body without
-elements (C_SIMPLE) is solved in closed form. Delay-line slots come from a per-shaft ring
-position (ihead), not from a modulo per read; the mid-span and short-delay read positions
-are precomputed (k, mu) pairs. Time-only torque factors (tables, motor ripple) are evaluated
-once per step (torque_time); engine harmonics with orders k * base use the angle-addition
-recurrence (two transcendental calls instead of two per order); the crank inertia skips its
-derivative where unused. Residual evaluations counted in istate[2]: 1 per linear cluster.
-Cost: the inlining (write_output, _eval_cluster in both paths) made the cold-cache compile
-about 3 x longer (~45-65 s instead of ~15-20 s on the 2-core machine; warm cache < 1 s).
+Delay lines are rings of `bl` slots (one per shaft and direction), stored twice in a row
+(slot p at p and p + bl) so that the 4 consecutive samples of an interpolation never wrap.
+
+Speed notes. Helpers take tuples of arrays (state, outputs, model) so that every call has
+fewer than 30 arguments (CPython compiles longer calls as ``f(*args)``, which numba cannot
+inline). The time loop is compiled without numba's reference counting (``_nrt=False``; it
+allocates nothing) and with ``error_model="numpy"`` (no zero-division checks).
 """
 
 from __future__ import annotations
@@ -50,66 +54,46 @@ NEWTON_STALL = 1e-8  # accept a stalled Newton update below this (rounding floor
 NEWTON_MAXITER = 60
 
 # bf: body floats
-B_INERTIA, B_DAMPING, B_ZSUM, B_ETAZ, B_CRANK_MR2, B_CRANK_LAM, B_CRANK_PHASE, B_HAS_CRANK = range(8)
+(B_INERTIA, B_DAMPING, B_ZSUM, B_ETAZ, B_CRANK_MR2, B_CRANK_LAM, B_CRANK_PHASE, B_HAS_CRANK,
+ B_INV_A, B_MCONST) = range(10)
 # bi: body ints
 B_FIXED, B_LOCAL, B_TQ_START, B_TQ_END = range(4)
 # bs: body state
 S_THETA, S_OMEGA, S_ACC, S_RLAST, S_MLAST = range(5)
 # scr: body scratch
 W_NEW, W_ZW2, W_ETAF, W_RNEW, W_MNEW, W_OLD = range(6)
-# sf: shaft floats; si: shaft ints; ss: shaft state
-SH_Z, SH_ETA, SH_DELAY, SH_C0, SH_C1, SH_C2, SH_C3, SH_MID_MU, SH_LIN_MU = range(9)
-SH_LEFT, SH_RIGHT, SH_OFF, SH_LEN, SH_BASE, SH_MID_K, SH_LIN_K = range(7)
-SS_WIN_L, SS_WIN_R, SS_U_INT, SS_V_INT, SS_VIN_NEW, SS_UIN_NEW = range(6)
-# ei: element ints; escr: element scratch
+# sf: shaft floats; si: shaft ints (u ring at SH_UOFF, v ring at SH_VOFF, each 2 * SH_LEN)
+SH_Z, SH_DELAY, SH_MID_C0, SH_MID_C1 = range(4)
+SH_UOFF, SH_VOFF, SH_LEN, SH_MID_K, SH_END_L = range(5)
+# eni / enf: shaft ends (sorted by cluster); es: end state
+EN_BODY, EN_SHAFT, EN_SIDE, EN_RD, EN_WR, EN_LEN, EN_BACK, EN_LOCAL = range(8)
+EN_Z, EN_EZ, EN_C0, EN_C1, EN_C2, EN_C3 = range(6)
+ES_WIN, ES_WNEW, ES_INT = range(3)
+# ei: element ints; escr: element scratch; lel: linear element constants
 E_CODE, E_A, E_B = range(3)
 X_F, X_FE, X_CT, X_V, X_DV, X_PD, X_DV_PREV, X_PD_PREV, X_CT_PREV = range(9)
+L_K, L_C, L_GA, L_GB, L_SCALE, L_GEAR = range(6)
 # ti: torque ints
 T_CODE, T_BODY, T_TAB_OFF, T_TAB_N, T_HARM_OFF, T_HARM_N, T_DENSE_OFF, T_DENSE_N = range(8)
 # tf column of an engine torque holding the base order of its dense harmonics
 TF_BASE_ORDER = 2
 # tqs: per-step time-only torque factors (table value or profile; ripple)
 Q_TAB, Q_RIPPLE = range(2)
-# cl: cluster ints
-C_B0, C_B1, C_E0, C_E1, C_LINEAR, C_INV_OFF, C_SIMPLE = range(7)
+# cl: cluster ints (bodies, elements, shaft ends: ranges into cb_idx, ce_idx, the ends)
+C_B0, C_B1, C_E0, C_E1, C_LINEAR, C_INV_OFF, C_N0, C_N1, C_KIND = range(9)
+# cluster kinds: Newton or generic linear step; one body; two bodies and one element
+KIND_GENERIC, KIND_SIMPLE, KIND_PAIR = range(3)
 # stats columns
 ST_SUM, ST_SQ, ST_MAX, ST_MIN, ST_LO, ST_HI = range(6)
 # gear counters (gc): impacts, gap steps
 G_IMPACTS, G_GAP = range(2)
-# energy accumulator slots (acc_e) and output energy columns
-E_WORK, E_DAMP_BODY, E_DAMP_ELEM, E_PARAM, E_ETA = 0, 1, 2, 3, 4
+# istate: steps done, failed cluster, residual evaluations, step of a failure
+I_STEP, I_CLUSTER, I_EVALS, I_FAIL_STEP = range(4)
+# per-cluster energy accumulators (acc) and output energy columns
+A_WORK, A_DAMP_BODY, A_DAMP_ELEM, A_PARAM, A_ETA = range(5)
 ENERGY_COLUMNS = ("work", "kinetic", "shaft", "elastic", "dissipated_bodies",
                   "dissipated_elements", "parametric", "end_damping")
 EL_GEAR_CODE = 3
-
-
-@njit(cache=True, inline="always", error_model="numpy")
-def _back(h, a, bl):
-    """Ring slot of step n - a when step n is in slot h (0 <= a < bl): no modulo."""
-    p = h - a
-    if p < 0:
-        p += bl
-    return p
-
-
-@njit(cache=True, inline="always", error_model="numpy")
-def _next(p, bl):
-    """The ring slot after p."""
-    p += 1
-    if p == bl:
-        p = 0
-    return p
-
-
-@njit(cache=True, inline="always", error_model="numpy")
-def _read_back(buf, off, bl, h, k, mu):
-    """Delay-line value k - mu steps before the step in slot h (linear interpolation):
-    the value at fractional index i0 + mu, i0 = n - k."""
-    p0 = _back(h, k, bl)
-    x0 = buf[off + p0]
-    if mu == 0.0:
-        return x0
-    return (1.0 - mu) * x0 + mu * buf[off + _next(p0, bl)]
 
 
 @njit(cache=True, inline="always", error_model="numpy")
@@ -163,19 +147,6 @@ def crank_terms(bf, i, th):
     # cos(2 phi) = c^2 - s^2 (one cosine fewer)
     df = c + lam * ((c * c - s * s) / q + lam * lam * s * s * c * c / (q * q * q))
     return mr2 * f * f, 2.0 * mr2 * f * df
-
-
-@njit(cache=True, inline="always", error_model="numpy")
-def torque_time(t, tf, ti, tab, tqs):
-    """The time-only factors of every external torque at t, into tqs (once per step)."""
-    for k in range(ti.shape[0]):
-        code = ti[k, T_CODE]
-        if code == 1:  # table
-            tqs[k, Q_TAB] = _table(tab, ti[k, T_TAB_OFF], ti[k, T_TAB_N], t, 0.0)
-        elif code >= 3:  # motor, engine: profile
-            tqs[k, Q_TAB] = _table(tab, ti[k, T_TAB_OFF], ti[k, T_TAB_N], t, 1.0)
-            if code == 3:
-                tqs[k, Q_RIPPLE] = 1.0 + tf[k, 2] * math.sin(2.0 * math.pi * tf[k, 3] * t)
 
 
 @njit(cache=True, inline="always", error_model="numpy")
@@ -444,29 +415,6 @@ def _eval_cluster(c, h, bs, scr, resid, jac, escr, bf, bi, ef, ei, tf, ti, tqs, 
     return m
 
 
-@njit(cache=True, inline="always", error_model="numpy")
-def _finish_linear(c, h, bs, scr, escr, bf, bi, ef, ei, cl, cb_idx, ce_idx):
-    """R(t1) of a linear cluster's bodies and its element forces at the solved speeds.
-
-    Only the external torque M(t1) of the evaluation before is reused: in a linear cluster
-    it does not depend on the speeds (constant or table torques)."""
-    b0 = cl[c, C_B0]
-    for p in range(cl[c, C_B1] - b0):
-        i = cb_idx[b0 + p]
-        w1 = scr[i, W_NEW]
-        scr[i, W_RNEW] = (scr[i, W_MNEW] - bf[i, B_DAMPING] * w1 - bf[i, B_ZSUM] * w1
-                          + scr[i, W_ZW2])
-    for p in range(cl[c, C_E0], cl[c, C_E1]):
-        k = ce_idx[p]
-        f, _, _, ga, gb = _element_state(k, h, bs, scr, escr, ef, ei)
-        ia = ei[k, E_A]
-        ib = ei[k, E_B]
-        if bi[ia, B_LOCAL] >= 0:
-            scr[ia, W_RNEW] -= ga * f
-        if bi[ib, B_LOCAL] >= 0:
-            scr[ib, W_RNEW] += gb * f
-
-
 # initialize() and prepare_linear() run once per run: they call a compiled (not inlined)
 # copy, which keeps the cold-cache compile time down
 _eval_cluster_once = njit(cache=True, error_model="numpy")(_eval_cluster.py_func)
@@ -504,69 +452,762 @@ def prepare_linear(h, bs, scr, escr, bf, bi, ef, ei, tf, ti, harm, btq, cl, cb_i
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _solve_linear(c, h, bs, scr, resid, jac, escr, bf, bi, ef, ei, tf, ti, tqs, harm, btq,
-                  cl, cb_idx, ce_idx, linv):
-    """One linear cluster: one residual evaluation, the step by the precomputed inverse
-    Jacobian (exact: the residual is affine in the speeds), R(t1) and forces at the result."""
-    b0 = cl[c, C_B0]
-    m = cl[c, C_B1] - b0
-    o = cl[c, C_INV_OFF]
-    if cl[c, C_SIMPLE] == 1:
-        # one free body, no element: (a + h/2 (d + Z)) w1 = a w0 + etaf + h/2 (R_n + M + 2 Z w_in)
-        i = cb_idx[b0]
-        mt, _ = body_torque(i, 0.0, 0.0, h, bi, tf, ti, tqs, harm, btq)
+def _torque_time(c, t, bi, tf, ti, tab, tqs, btq, cl, cb_idx):
+    """The time-only factors (table value, profile, ripple) at t of the external torques on
+    cluster c's bodies, into tqs."""
+    for p in range(cl[c, C_B0], cl[c, C_B1]):
+        i = cb_idx[p]
+        for q in range(bi[i, B_TQ_START], bi[i, B_TQ_END]):
+            k = btq[q]
+            code = ti[k, T_CODE]
+            if code == 1:  # table
+                tqs[k, Q_TAB] = _table(tab, ti[k, T_TAB_OFF], ti[k, T_TAB_N], t, 0.0)
+            elif code >= 3:  # motor, engine: profile
+                tqs[k, Q_TAB] = _table(tab, ti[k, T_TAB_OFF], ti[k, T_TAB_N], t, 1.0)
+                if code == 3:
+                    tqs[k, Q_RIPPLE] = 1.0 + tf[k, 2] * math.sin(2.0 * math.pi * tf[k, 3] * t)
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _block_arrivals(nk, wav, es, eslot, eni, enf, winb, zwb, etb, nb):
+    """The waves arriving at every shaft end in each step of the block (winb[p, k]: end p,
+    step n + k -> n + k + 1) and the forcing they bring to the free bodies (zwb = sum 2 Z
+    w_in, etb = sum 2 eta Z (w_in+ - w_in), per body and step).
+
+    All of them left the far ends before the block began; in the doubled rings the samples
+    of a whole block are consecutive (no wrap)."""
+    for i in range(nb):
+        for k in range(nk):
+            zwb[i, k] = 0.0
+            etb[i, k] = 0.0
+    for p in range(eni.shape[0]):
+        i0 = eslot[p] - eni[p, EN_BACK]
+        if i0 < 0:
+            i0 += eni[p, EN_LEN]
+        i0 += eni[p, EN_RD]
+        c0 = enf[p, EN_C0]
+        c1 = enf[p, EN_C1]
+        c2 = enf[p, EN_C2]
+        c3 = enf[p, EN_C3]
+        for k in range(nk):
+            x = i0 + k
+            winb[p, k] = c0 * wav[x] + c1 * wav[x + 1] + c2 * wav[x + 2] + c3 * wav[x + 3]
+        i = eni[p, EN_LOCAL]
+        if i < nb:  # a free body
+            z2 = 2.0 * enf[p, EN_Z]
+            ez2 = 2.0 * enf[p, EN_EZ]
+            prev = es[p, ES_WIN]
+            for k in range(nk):
+                win = winb[p, k]
+                zwb[i, k] += z2 * win
+                etb[i, k] += ez2 * (win - prev)
+                prev = win
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _block_departures(nk, rem0, every, n, h, wav, es, eslot, eni, winb, wb, o_shw):
+    """Departing waves u_out = omega - w_in of every shaft end for the block (wb: the
+    bodies' new speeds per step; its last row is zero, for fixed bodies) into their rings;
+    the wave integrals and their output samples."""
+    hh = 0.5 * h
+    for p in range(eni.shape[0]):
+        i = eni[p, EN_LOCAL]
+        bl = eni[p, EN_LEN]
+        wr = eni[p, EN_WR]
+        j = eni[p, EN_SHAFT]
+        col = 2 + eni[p, EN_SIDE]
+        slot = eslot[p]
+        prev = wav[wr + slot]
+        integ = es[p, ES_INT]
+        rem = rem0
+        for k in range(nk):
+            out = wb[i, k] - winb[p, k]
+            integ += hh * (prev + out)
+            prev = out
+            slot += 1
+            if slot == bl:
+                slot = 0
+            wav[wr + slot] = out
+            wav[wr + slot + bl] = out
+            rem -= 1
+            if rem == 0:
+                rem = every
+                o_shw[(n + k + 1) // every, j, col] = integ
+        eslot[p] = slot
+        es[p, ES_INT] = integ
+        es[p, ES_WIN] = winb[p, nk - 1]
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _update_bodies(c, h, bs, scr, acc, bf, cl, cb_idx):
+    """New state of cluster c's bodies from the solved speeds (trapezoid); body energies,
+    including the work of the end damping torques -eta Z d/dt(omega - 2 w_in)."""
+    work = 0.0
+    damp = 0.0
+    eta = 0.0
+    for p in range(cl[c, C_B0], cl[c, C_B1]):
+        i = cb_idx[p]
         w0 = bs[i, S_OMEGA]
-        a = bf[i, B_INERTIA] + bf[i, B_ETAZ]
-        w1 = (a * w0 + scr[i, W_ETAF] + 0.5 * h * (bs[i, S_RLAST] + mt + scr[i, W_ZW2])) * linv[o]
-        scr[i, W_NEW] = w1
-        scr[i, W_MNEW] = mt
-        scr[i, W_RNEW] = mt - bf[i, B_DAMPING] * w1 - bf[i, B_ZSUM] * w1 + scr[i, W_ZW2]
-        return
-    _eval_cluster(c, h, bs, scr, resid, jac, escr, bf, bi, ef, ei, tf, ti, tqs, harm, btq,
-                  cl, cb_idx, ce_idx)
-    for p in range(m):
-        d = 0.0
-        for q in range(m):
-            d -= linv[o + p * m + q] * resid[q]
-        scr[cb_idx[b0 + p], W_NEW] += d
-    _finish_linear(c, h, bs, scr, escr, bf, bi, ef, ei, cl, cb_idx, ce_idx)
+        w1 = scr[i, W_NEW]
+        scr[i, W_OLD] = w0
+        work += 0.5 * h * (bs[i, S_MLAST] * w0 + scr[i, W_MNEW] * w1)
+        damp += 0.5 * h * bf[i, B_DAMPING] * (w0 * w0 + w1 * w1)
+        eta -= 0.5 * (w0 + w1) * (bf[i, B_ETAZ] * (w1 - w0) - scr[i, W_ETAF])
+        th1 = bs[i, S_THETA] + 0.5 * h * (w0 + w1)
+        if bf[i, B_HAS_CRANK] == 0.0:
+            bs[i, S_ACC] = (scr[i, W_RNEW] + scr[i, W_ETAF] / h) * bf[i, B_INV_A]
+        else:
+            irec1 = crank_inertia(bf, i, th1)
+            bs[i, S_ACC] = ((scr[i, W_RNEW] + scr[i, W_ETAF] / h)
+                            / (bf[i, B_INERTIA] + irec1 + bf[i, B_ETAZ]))
+        bs[i, S_THETA] = th1
+        bs[i, S_OMEGA] = w1
+        bs[i, S_RLAST] = scr[i, W_RNEW]
+        bs[i, S_MLAST] = scr[i, W_MNEW]
+    acc[c, A_WORK] += work
+    acc[c, A_DAMP_BODY] += damp
+    acc[c, A_ETA] += eta
 
 
 @njit(cache=True, inline="always", error_model="numpy")
 def _stat(st, s, x):
+    """Full-rate statistics of signal s (max/min are folded in from the envelope)."""
     st[s, ST_SUM] += x
     st[s, ST_SQ] += x * x
-    if x > st[s, ST_MAX]:
-        st[s, ST_MAX] = x
-    if x < st[s, ST_MIN]:
-        st[s, ST_MIN] = x
     if x > st[s, ST_HI]:
         st[s, ST_HI] = x
     if x < st[s, ST_LO]:
         st[s, ST_LO] = x
 
 
+@njit(cache=True, inline="always", error_model="numpy")
+def _fold(st, s, reset):
+    """Fold the envelope of signal s into its max/min (and start a new interval)."""
+    if st[s, ST_HI] > st[s, ST_MAX]:
+        st[s, ST_MAX] = st[s, ST_HI]
+    if st[s, ST_LO] < st[s, ST_MIN]:
+        st[s, ST_MIN] = st[s, ST_LO]
+    if reset:
+        st[s, ST_LO] = np.inf
+        st[s, ST_HI] = -np.inf
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _after_elements(c, h, escr, gc, st, acc, ef, ei, lel, cl, ce_idx, ns):
+    """Element energies (trapezoid), gear contact counters and statistics of cluster c."""
+    de = 0.0
+    par = 0.0
+    for p in range(cl[c, C_E0], cl[c, C_E1]):
+        k = ce_idx[p]
+        de += 0.5 * h * (escr[k, X_PD_PREV] + escr[k, X_PD])
+        par += 0.5 * h * (escr[k, X_DV_PREV] + escr[k, X_DV])
+        escr[k, X_PD_PREV] = escr[k, X_PD]
+        escr[k, X_DV_PREV] = escr[k, X_DV]
+        if lel[k, L_GEAR] == 2.0:  # a mesh with backlash
+            if escr[k, X_CT] != 0.0 and escr[k, X_CT_PREV] == 0.0:
+                gc[k, G_IMPACTS] += 1
+            if escr[k, X_CT] == 0.0:
+                gc[k, G_GAP] += 1
+        escr[k, X_CT_PREV] = escr[k, X_CT]
+        _stat(st, ns + k, escr[k, X_F] * lel[k, L_SCALE])
+    acc[c, A_DAMP_ELEM] += de
+    acc[c, A_PARAM] += par
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _cluster_output(c, o, bs, escr, st, acc, out, bf, lel, cl, cb_idx, ce_idx, ns):
+    """Output sample o of cluster c: its bodies, elements and energy shares."""
+    o_body, o_sht, o_shw, o_elf, o_elct, o_env, o_energy = out
+    ke = 0.0
+    for p in range(cl[c, C_B0], cl[c, C_B1]):
+        i = cb_idx[p]
+        o_body[o, i, 0] = bs[i, S_THETA]
+        o_body[o, i, 1] = bs[i, S_OMEGA]
+        o_body[o, i, 2] = bs[i, S_ACC]
+        irec = crank_inertia(bf, i, bs[i, S_THETA])
+        ke += 0.5 * (bf[i, B_INERTIA] + irec) * bs[i, S_OMEGA] ** 2
+    velas = 0.0
+    for p in range(cl[c, C_E0], cl[c, C_E1]):
+        k = ce_idx[p]
+        o_elf[o, k] = escr[k, X_F] * lel[k, L_SCALE]
+        o_elct[o, k] = int(escr[k, X_CT])
+        velas += escr[k, X_V]
+        s = ns + k
+        o_env[o, s, 0] = st[s, ST_LO]
+        o_env[o, s, 1] = st[s, ST_HI]
+        _fold(st, s, True)
+    o_energy[o, 0] += acc[c, A_WORK]
+    o_energy[o, 1] += ke
+    o_energy[o, 3] += velas
+    o_energy[o, 4] += acc[c, A_DAMP_BODY]
+    o_energy[o, 5] += acc[c, A_DAMP_ELEM]
+    o_energy[o, 6] += acc[c, A_PARAM]
+    o_energy[o, 7] += acc[c, A_ETA]
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _linear_step(c, h, bs, scr, resid, escr, bf, bi, tf, ti, tqs, harm, btq, ei, lel, cl,
+                 cb_idx, ce_idx, linv):
+    """One step of a linear cluster in closed form: J w+ = rhs with the precomputed J^-1.
+
+    With F = F0 + (k h/2 + c) (g_a w_a+ - g_b w_b+), F0 = k (g_a th_a* - g_b th_b*) at
+    th* = th + h/2 w (the new angles for w+ = 0), the residual is affine in w+."""
+    b0 = cl[c, C_B0]
+    m = cl[c, C_B1] - b0
+    o = cl[c, C_INV_OFF]
+    hh = 0.5 * h
+    for p in range(m):
+        i = cb_idx[b0 + p]
+        mt, _ = body_torque(i, 0.0, 0.0, h, bi, tf, ti, tqs, harm, btq)
+        scr[i, W_MNEW] = mt
+        resid[p] = ((bf[i, B_INERTIA] + bf[i, B_ETAZ]) * bs[i, S_OMEGA] + scr[i, W_ETAF]
+                    + hh * (bs[i, S_RLAST] + mt + scr[i, W_ZW2]))
+    for p in range(cl[c, C_E0], cl[c, C_E1]):
+        k = ce_idx[p]
+        ia = ei[k, E_A]
+        ib = ei[k, E_B]
+        ga = lel[k, L_GA]
+        gb = lel[k, L_GB]
+        f0 = lel[k, L_K] * (ga * (bs[ia, S_THETA] + hh * bs[ia, S_OMEGA])
+                            - gb * (bs[ib, S_THETA] + hh * bs[ib, S_OMEGA]))
+        escr[k, X_F] = f0
+        la = bi[ia, B_LOCAL]
+        lb = bi[ib, B_LOCAL]
+        if la >= 0:
+            resid[la] -= hh * ga * f0
+        if lb >= 0:
+            resid[lb] += hh * gb * f0
+    for p in range(m):
+        w = 0.0
+        for q in range(m):
+            w += linv[o + p * m + q] * resid[q]
+        i = cb_idx[b0 + p]
+        scr[i, W_NEW] = w
+        scr[i, W_RNEW] = (scr[i, W_MNEW] - (bf[i, B_DAMPING] + bf[i, B_ZSUM]) * w
+                          + scr[i, W_ZW2])
+    for p in range(cl[c, C_E0], cl[c, C_E1]):
+        k = ce_idx[p]
+        ia = ei[k, E_A]
+        ib = ei[k, E_B]
+        ga = lel[k, L_GA]
+        gb = lel[k, L_GB]
+        kk = lel[k, L_K]
+        wa = scr[ia, W_NEW]
+        wb = scr[ib, W_NEW]
+        v = ga * wa - gb * wb
+        fe = escr[k, X_F] + hh * kk * v
+        f = fe + lel[k, L_C] * v
+        d = fe / kk if kk != 0.0 else 0.0
+        escr[k, X_F] = f
+        escr[k, X_FE] = fe
+        escr[k, X_V] = 0.5 * fe * d
+        escr[k, X_DV] = 0.0
+        escr[k, X_PD] = (f - fe) * v
+        if lel[k, L_GEAR] != 0.0:
+            escr[k, X_CT] = 1.0 if d > 0.0 else (-1.0 if d < 0.0 else 0.0)
+        else:
+            escr[k, X_CT] = 1.0
+        if bi[ia, B_LOCAL] >= 0:
+            scr[ia, W_RNEW] -= ga * f
+        if bi[ib, B_LOCAL] >= 0:
+            scr[ib, W_RNEW] += gb * f
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _newton_step(c, h, bs, scr, resid, jac, escr, bf, bi, ef, ei, tf, ti, tqs, harm, btq,
+                 cl, cb_idx, ce_idx):
+    """One step of a non-linear cluster by Newton from an explicit predictor.
+
+    Returns the residual evaluations, or -1 if Newton failed."""
+    b0 = cl[c, C_B0]
+    m = cl[c, C_B1] - b0
+    for p in range(m):
+        i = cb_idx[b0 + p]
+        scr[i, W_NEW] = bs[i, S_OMEGA] + h * bs[i, S_ACC]
+    it = 0
+    err_prev = np.inf
+    while True:
+        _eval_cluster(c, h, bs, scr, resid, jac, escr, bf, bi, ef, ei, tf, ti, tqs, harm,
+                      btq, cl, cb_idx, ce_idx)
+        it += 1
+        for p in range(m):
+            resid[p] = -resid[p]
+        _solve_inplace(jac, resid, m)
+        err = 0.0
+        for p in range(m):
+            i = cb_idx[b0 + p]
+            scr[i, W_NEW] += resid[p]
+            e = abs(resid[p]) / (1.0 + abs(scr[i, W_NEW]))
+            if not (e <= err):  # also catches NaN
+                err = e
+        if err < NEWTON_TOL:
+            return it
+        # converged to rounding: at large angles (|theta| ~ 1e3 rad) the mesh deflection
+        # is a difference of large numbers and the update stalls near 1e-10
+        if it >= 3 and err < NEWTON_STALL and err > 0.5 * err_prev:
+            return it
+        err_prev = err
+        if it > NEWTON_MAXITER or not math.isfinite(err):
+            return -1
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _simple_block(c, n, nk, rem0, every, h, bs, scr, acc, zwb, etb, wb, linv, out, bf, cl,
+                  cb_idx):
+    """A free body with constant external torque and no elements: its block in registers.
+
+    (a + h/2 (d + Z)) w+ = a w + etaf + h/2 (R + M + 2 Z w_in), a = I + eta Z, with
+    R = M - (d + Z) w + 2 Z w_in substituted: one multiply-add per step on the critical path."""
+    o_body, o_sht, o_shw, o_elf, o_elct, o_env, o_energy = out
+    i = cb_idx[cl[c, C_B0]]
+    hh = 0.5 * h
+    invh = 1.0 / h
+    inv = linv[cl[c, C_INV_OFF]]
+    inertia = bf[i, B_INERTIA]
+    etaz = bf[i, B_ETAZ]
+    a = inertia + etaz
+    d = bf[i, B_DAMPING]
+    dz = d + bf[i, B_ZSUM]
+    inv_a = bf[i, B_INV_A]
+    mt = bf[i, B_MCONST]
+    alpha = inv * (a - hh * dz)
+    th = bs[i, S_THETA]
+    w = bs[i, S_OMEGA]
+    r = bs[i, S_RLAST]
+    mlast = bs[i, S_MLAST]
+    ac = bs[i, S_ACC]
+    work = acc[c, A_WORK]
+    damp = acc[c, A_DAMP_BODY]
+    eta = acc[c, A_ETA]
+    rem = rem0
+    zw_prev = scr[i, W_ZW2]  # the forcing of the step before (kept between blocks)
+    for k in range(nk):
+        zw = zwb[i, k]
+        ef = etb[i, k]
+        if n + k == 0:  # R at t = 0 comes from initialize()
+            w1 = (a * w + ef + hh * (r + mt + zw)) * inv
+        else:
+            w1 = alpha * w + inv * (ef + hh * (2.0 * mt + zw_prev + zw))
+        zw_prev = zw
+        r = mt - dz * w1 + zw
+        work += hh * (mlast * w + mt * w1)
+        damp += hh * d * (w * w + w1 * w1)
+        eta -= 0.5 * (w + w1) * (etaz * (w1 - w) - ef)
+        th += hh * (w + w1)
+        ac = (r + ef * invh) * inv_a
+        wb[i, k] = w1
+        w = w1
+        mlast = mt
+        rem -= 1
+        if rem == 0:
+            rem = every
+            o = (n + k + 1) // every
+            o_body[o, i, 0] = th
+            o_body[o, i, 1] = w
+            o_body[o, i, 2] = ac
+            o_energy[o, 0] += work
+            o_energy[o, 1] += 0.5 * inertia * w * w
+            o_energy[o, 4] += damp
+            o_energy[o, 5] += acc[c, A_DAMP_ELEM]
+            o_energy[o, 6] += acc[c, A_PARAM]
+            o_energy[o, 7] += eta
+    scr[i, W_ZW2] = zw_prev
+    bs[i, S_THETA] = th
+    bs[i, S_OMEGA] = w
+    bs[i, S_RLAST] = r
+    bs[i, S_MLAST] = mlast
+    bs[i, S_ACC] = ac
+    acc[c, A_WORK] = work
+    acc[c, A_DAMP_BODY] = damp
+    acc[c, A_ETA] = eta
+    return math.isfinite(w)
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _pair_block(c, n, nk, rem0, every, h, bs, escr, st, acc, zwb, etb, wb, linv, out, bf, bi,
+                ei, lel, cl, ce_idx, ns):
+    """Two free bodies joined by one linear element, constant external torques: the block
+    in registers (the closed-form step of _linear_step written out for m = 2)."""
+    o_body, o_sht, o_shw, o_elf, o_elct, o_env, o_energy = out
+    e = ce_idx[cl[c, C_E0]]
+    ia = ei[e, E_A]
+    ib = ei[e, E_B]
+    la = bi[ia, B_LOCAL]
+    lb = bi[ib, B_LOCAL]
+    o = cl[c, C_INV_OFF]
+    l_aa = linv[o + 2 * la + la]
+    l_ab = linv[o + 2 * la + lb]
+    l_ba = linv[o + 2 * lb + la]
+    l_bb = linv[o + 2 * lb + lb]
+    hh = 0.5 * h
+    invh = 1.0 / h
+    kk = lel[e, L_K]
+    ce = lel[e, L_C]
+    ga = lel[e, L_GA]
+    gb = lel[e, L_GB]
+    scale = lel[e, L_SCALE]
+    gear = lel[e, L_GEAR] != 0.0
+    ina = bf[ia, B_INERTIA]
+    inb = bf[ib, B_INERTIA]
+    eza = bf[ia, B_ETAZ]
+    ezb = bf[ib, B_ETAZ]
+    aa = ina + eza
+    ab = inb + ezb
+    da = bf[ia, B_DAMPING]
+    db = bf[ib, B_DAMPING]
+    dza = da + bf[ia, B_ZSUM]
+    dzb = db + bf[ib, B_ZSUM]
+    iva = bf[ia, B_INV_A]
+    ivb = bf[ib, B_INV_A]
+    mta = bf[ia, B_MCONST]
+    mtb = bf[ib, B_MCONST]
+    tha = bs[ia, S_THETA]
+    wa = bs[ia, S_OMEGA]
+    ra = bs[ia, S_RLAST]
+    ma = bs[ia, S_MLAST]
+    aca = bs[ia, S_ACC]
+    thb = bs[ib, S_THETA]
+    wbb = bs[ib, S_OMEGA]
+    rb = bs[ib, S_RLAST]
+    mb = bs[ib, S_MLAST]
+    acb = bs[ib, S_ACC]
+    work = acc[c, A_WORK]
+    damp = acc[c, A_DAMP_BODY]
+    eta = acc[c, A_ETA]
+    dele = acc[c, A_DAMP_ELEM]
+    s = ns + e
+    s_sum = st[s, ST_SUM]
+    s_sq = st[s, ST_SQ]
+    s_lo = st[s, ST_LO]
+    s_hi = st[s, ST_HI]
+    pd_prev = escr[e, X_PD]
+    f = escr[e, X_F]
+    fe = escr[e, X_FE]
+    pd = pd_prev
+    rem = rem0
+    for k in range(nk):
+        zwa = zwb[ia, k]
+        zwo = zwb[ib, k]
+        efa = etb[ia, k]
+        efb = etb[ib, k]
+        f0 = kk * (ga * (tha + hh * wa) - gb * (thb + hh * wbb))
+        rhs_a = aa * wa + efa + hh * (ra + mta + zwa) - hh * ga * f0
+        rhs_b = ab * wbb + efb + hh * (rb + mtb + zwo) + hh * gb * f0
+        wa1 = l_aa * rhs_a + l_ab * rhs_b
+        wb1 = l_ba * rhs_a + l_bb * rhs_b
+        v = ga * wa1 - gb * wb1
+        fe = f0 + hh * kk * v
+        f = fe + ce * v
+        ra = mta - dza * wa1 + zwa - ga * f
+        rb = mtb - dzb * wb1 + zwo + gb * f
+        work += hh * (ma * wa + mta * wa1) + hh * (mb * wbb + mtb * wb1)
+        damp += hh * da * (wa * wa + wa1 * wa1) + hh * db * (wbb * wbb + wb1 * wb1)
+        eta -= (0.5 * (wa + wa1) * (eza * (wa1 - wa) - efa)
+                + 0.5 * (wbb + wb1) * (ezb * (wb1 - wbb) - efb))
+        pd = (f - fe) * v
+        dele += hh * (pd_prev + pd)
+        pd_prev = pd
+        tha += hh * (wa + wa1)
+        thb += hh * (wbb + wb1)
+        aca = (ra + efa * invh) * iva
+        acb = (rb + efb * invh) * ivb
+        x = f * scale
+        s_sum += x
+        s_sq += x * x
+        if x > s_hi:
+            s_hi = x
+        if x < s_lo:
+            s_lo = x
+        wb[ia, k] = wa1
+        wb[ib, k] = wb1
+        wa = wa1
+        wbb = wb1
+        ma = mta
+        mb = mtb
+        rem -= 1
+        if rem == 0:
+            rem = every
+            q = (n + k + 1) // every
+            o_body[q, ia, 0] = tha
+            o_body[q, ia, 1] = wa
+            o_body[q, ia, 2] = aca
+            o_body[q, ib, 0] = thb
+            o_body[q, ib, 1] = wbb
+            o_body[q, ib, 2] = acb
+            o_elf[q, e] = x
+            o_elct[q, e] = (1 if fe > 0.0 else (-1 if fe < 0.0 else 0)) if gear else 1
+            o_env[q, s, 0] = s_lo
+            o_env[q, s, 1] = s_hi
+            if s_hi > st[s, ST_MAX]:
+                st[s, ST_MAX] = s_hi
+            if s_lo < st[s, ST_MIN]:
+                st[s, ST_MIN] = s_lo
+            s_lo = np.inf
+            s_hi = -np.inf
+            o_energy[q, 0] += work
+            o_energy[q, 1] += 0.5 * ina * wa * wa + 0.5 * inb * wbb * wbb
+            o_energy[q, 3] += 0.5 * fe * fe / kk if kk > 0.0 else 0.0
+            o_energy[q, 4] += damp
+            o_energy[q, 5] += dele
+            o_energy[q, 6] += acc[c, A_PARAM]
+            o_energy[q, 7] += eta
+    bs[ia, S_THETA] = tha
+    bs[ia, S_OMEGA] = wa
+    bs[ia, S_RLAST] = ra
+    bs[ia, S_MLAST] = ma
+    bs[ia, S_ACC] = aca
+    bs[ib, S_THETA] = thb
+    bs[ib, S_OMEGA] = wbb
+    bs[ib, S_RLAST] = rb
+    bs[ib, S_MLAST] = mb
+    bs[ib, S_ACC] = acb
+    acc[c, A_WORK] = work
+    acc[c, A_DAMP_BODY] = damp
+    acc[c, A_ETA] = eta
+    acc[c, A_DAMP_ELEM] = dele
+    st[s, ST_SUM] = s_sum
+    st[s, ST_SQ] = s_sq
+    st[s, ST_LO] = s_lo
+    st[s, ST_HI] = s_hi
+    escr[e, X_F] = f
+    escr[e, X_FE] = fe
+    escr[e, X_V] = 0.5 * fe * fe / kk if kk > 0.0 else 0.0
+    escr[e, X_PD] = pd
+    escr[e, X_PD_PREV] = pd
+    ct = (1.0 if fe > 0.0 else (-1.0 if fe < 0.0 else 0.0)) if gear else 1.0
+    escr[e, X_CT] = ct
+    escr[e, X_CT_PREV] = ct
+    return math.isfinite(wa) and math.isfinite(wbb)
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _cluster_block(c, n, nk, rem0, every, h, state, out, model, ns):
+    """Advance cluster c from step n by nk steps (rem0: steps to the next output sample);
+    the arriving waves are in winb/zwb/etb, the new speeds go to wb.
+
+    Returns (status, residual evaluations, step of a failure)."""
+    (bs, wav, es, eslot, escr, gc, st, acc, scr, resid, jac, tqs, linv, winb, zwb, etb,
+     wb) = state
+    (bf, bi, sf, si, ef, ei, lel, tf, ti, tab, harm, btq, cl, cb_idx, ce_idx, eni, enf) = model
+    b0 = cl[c, C_B0]
+    m = cl[c, C_B1] - b0
+    kind = cl[c, C_KIND]
+    if kind == KIND_SIMPLE:
+        if not _simple_block(c, n, nk, rem0, every, h, bs, scr, acc, zwb, etb, wb, linv, out,
+                             bf, cl, cb_idx):
+            return NOT_FINITE, nk, n + nk
+        return OK, nk, 0
+    if kind == KIND_PAIR:
+        if not _pair_block(c, n, nk, rem0, every, h, bs, escr, st, acc, zwb, etb, wb, linv,
+                           out, bf, bi, ei, lel, cl, ce_idx, ns):
+            return NOT_FINITE, nk, n + nk
+        return OK, nk, 0
+    evals = 0
+    linear = cl[c, C_LINEAR] == 1
+    rem = rem0
+    for k in range(nk):
+        s = n + k
+        for p in range(b0, b0 + m):
+            i = cb_idx[p]
+            scr[i, W_ZW2] = zwb[i, k]
+            scr[i, W_ETAF] = etb[i, k]
+        if m > 0:
+            _torque_time(c, (s + 1) * h, bi, tf, ti, tab, tqs, btq, cl, cb_idx)
+            if linear:
+                _linear_step(c, h, bs, scr, resid, escr, bf, bi, tf, ti, tqs, harm, btq,
+                             ei, lel, cl, cb_idx, ce_idx, linv)
+                evals += 1
+            else:
+                it = _newton_step(c, h, bs, scr, resid, jac, escr, bf, bi, ef, ei, tf, ti,
+                                  tqs, harm, btq, cl, cb_idx, ce_idx)
+                if it < 0:
+                    return NEWTON_FAILED, evals, s
+                evals += it
+            _update_bodies(c, h, bs, scr, acc, bf, cl, cb_idx)
+        for p in range(b0, b0 + m):
+            i = cb_idx[p]
+            wb[i, k] = bs[i, S_OMEGA]
+        _after_elements(c, h, escr, gc, st, acc, ef, ei, lel, cl, ce_idx, ns)
+        rem -= 1
+        if rem == 0:
+            rem = every
+            _cluster_output(c, (s + 1) // every, bs, escr, st, acc, out, bf, lel, cl,
+                            cb_idx, ce_idx, ns)
+            for p in range(b0, b0 + m):
+                if not math.isfinite(bs[cb_idx[p], S_OMEGA]):
+                    return NOT_FINITE, evals, s + 1
+    return OK, evals, 0
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _shaft_sample(j, slot, h, wav, sf, si):
+    """(mid-span torque [N m], stored energy [J]) of shaft j when step n is in ring slot.
+
+    Stored energy: Z * int_0^tau (u^2 + v^2) ds over the delay lines (trapezoid over the
+    samples n, n-1, .., n-mm, then the fractional end)."""
+    bl = si[j, SH_LEN]
+    uo = si[j, SH_UOFF]
+    vo = si[j, SH_VOFF]
+    z = sf[j, SH_Z]
+    p0 = slot - si[j, SH_MID_K]
+    if p0 < 0:
+        p0 += bl
+    c0 = sf[j, SH_MID_C0]
+    c1 = sf[j, SH_MID_C1]
+    torque = z * (c0 * wav[uo + p0] + c1 * wav[uo + p0 + 1]
+                  - c0 * wav[vo + p0] - c1 * wav[vo + p0 + 1])
+    d = sf[j, SH_DELAY]
+    mm = int(math.floor(d))
+    p = slot + bl  # the mirrored copy: mm + 1 samples back never wrap
+    a_prev = wav[uo + p] ** 2 + wav[vo + p] ** 2
+    sacc = 0.0
+    for q in range(mm):
+        p -= 1
+        a1 = wav[uo + p] ** 2 + wav[vo + p] ** 2
+        sacc += 0.5 * (a_prev + a1)
+        a_prev = a1
+    frac = d - mm
+    if frac > 0.0:
+        ue = frac * wav[uo + p - 1] + (1.0 - frac) * wav[uo + p]
+        ve = frac * wav[vo + p - 1] + (1.0 - frac) * wav[vo + p]
+        sacc += 0.5 * frac * (a_prev + ue * ue + ve * ve)
+    return torque, z * sacc * h
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _shaft_block(n, nk, rem0, every, h, wav, eslot, st, out, sf, si):
+    """The shafts' mid-span torque statistics and output samples for steps n+1 .. n+nk
+    (every cluster has reached n + nk: the rings hold those steps)."""
+    o_body, o_sht, o_shw, o_elf, o_elct, o_env, o_energy = out
+    for j in range(sf.shape[0]):
+        bl = si[j, SH_LEN]
+        head = eslot[si[j, SH_END_L]]  # slot of step n + nk
+        slot = head - nk
+        if slot < 0:
+            slot += bl
+        uo = si[j, SH_UOFF]
+        vo = si[j, SH_VOFF]
+        z = sf[j, SH_Z]
+        mk = si[j, SH_MID_K]
+        c0 = sf[j, SH_MID_C0]
+        c1 = sf[j, SH_MID_C1]
+        s_sum = st[j, ST_SUM]
+        s_sq = st[j, ST_SQ]
+        s_lo = st[j, ST_LO]
+        s_hi = st[j, ST_HI]
+        # step n + 1 onwards: consecutive in the doubled ring (no wrap inside the block)
+        slot += 1
+        if slot == bl:
+            slot = 0
+        p0 = slot - mk
+        if p0 < 0:
+            p0 += bl
+        rem = rem0
+        for k in range(nk):
+            q = p0 + k
+            x = z * (c0 * wav[uo + q] + c1 * wav[uo + q + 1]
+                     - c0 * wav[vo + q] - c1 * wav[vo + q + 1])
+            s_sum += x
+            s_sq += x * x
+            if x > s_hi:
+                s_hi = x
+            if x < s_lo:
+                s_lo = x
+            rem -= 1
+            if rem == 0:
+                rem = every
+                o = (n + k + 1) // every
+                sk = slot + k
+                if sk >= bl:
+                    sk -= bl
+                o_sht[o, j] = x
+                o_shw[o, j, 0] = wav[uo + sk]
+                o_shw[o, j, 1] = wav[vo + sk]
+                _, e = _shaft_sample(j, sk, h, wav, sf, si)
+                o_energy[o, 2] += e
+                o_env[o, j, 0] = s_lo
+                o_env[o, j, 1] = s_hi
+                if s_hi > st[j, ST_MAX]:
+                    st[j, ST_MAX] = s_hi
+                if s_lo < st[j, ST_MIN]:
+                    st[j, ST_MIN] = s_lo
+                s_lo = np.inf
+                s_hi = -np.inf
+        st[j, ST_SUM] = s_sum
+        st[j, ST_SQ] = s_sq
+        st[j, ST_LO] = s_lo
+        st[j, ST_HI] = s_hi
+
+
+@njit(cache=True, error_model="numpy", _nrt=False, nogil=True)
+def advance(target_step, dt, every, block, istate, state, out, model):
+    """Advance the state from step istate[I_STEP] to `target_step`. Returns a status code.
+
+    state: (bs, wav, es, eslot, escr, gc, st, acc, scr, resid, jac, tqs, linv, winb, zwb,
+    etb, wb) -- scr (nb, 6), resid (max_cluster,), jac (max_cluster, max_cluster), tqs
+    (nt, 2), winb (shaft ends, block), zwb, etb (nb, block), wb (nb + 1, block) are
+    scratch (wb's last row must stay zero); eslot is recomputed here. out: (o_body, o_sht, o_shw, o_elf, o_elct, o_env, o_energy).
+    model: Assembly.packed(). block: steps a cluster may run ahead (assembly.block_steps).
+    """
+    (bs, wav, es, eslot, escr, gc, st, acc, scr, resid, jac, tqs, linv, winb, zwb, etb,
+     wb) = state
+    (bf, bi, sf, si, ef, ei, lel, tf, ti, tab, harm, btq, cl, cb_idx, ce_idx, eni, enf) = model
+    ns = sf.shape[0]
+    ncl = cl.shape[0]
+    h = dt
+    n = istate[I_STEP]
+    evals = istate[I_EVALS]
+    for p in range(eni.shape[0]):  # ring slot of step n (the only modulo: once per call)
+        eslot[p] = n % eni[p, EN_LEN]
+    for i in range(bs.shape[0]):
+        if bi[i, B_FIXED] == 1:
+            scr[i, W_NEW] = 0.0
+            scr[i, W_OLD] = 0.0
+    status = OK
+    nb = bs.shape[0]
+    while n < target_step:
+        nk = min(block, target_step - n)
+        rem0 = every - n % every
+        _block_arrivals(nk, wav, es, eslot, eni, enf, winb, zwb, etb, nb)
+        for c in range(ncl):
+            status, ev, fail = _cluster_block(c, n, nk, rem0, every, h, state, out, model, ns)
+            evals += ev
+            if status != OK:
+                istate[I_STEP] = n
+                istate[I_CLUSTER] = c
+                istate[I_EVALS] = evals
+                istate[I_FAIL_STEP] = fail
+                return status
+        _block_departures(nk, rem0, every, n, h, wav, es, eslot, eni, winb, wb, out[2])
+        _shaft_block(n, nk, rem0, every, h, wav, eslot, st, out, sf, si)
+        n += nk
+    for s in range(st.shape[0]):
+        _fold(st, s, False)
+    istate[I_STEP] = n
+    istate[I_EVALS] = evals
+    return status
+
+
 @njit(cache=True, error_model="numpy")
-def initialize(bs, ss, escr, bf, bi, sf, si, ef, ei, tf, ti, tab, harm, btq, cl, cb_idx,
-               ce_idx, max_cluster):
+def initialize(bs, es, escr, model, max_cluster):
     """R, external torque, acceleration and element forces at t = 0 (arriving waves set)."""
+    (bf, bi, sf, si, ef, ei, lel, tf, ti, tab, harm, btq, cl, cb_idx, ce_idx, eni, enf) = model
     nb = bs.shape[0]
     scr = np.zeros((nb, 6))
     for i in range(nb):
         scr[i, W_NEW] = bs[i, S_OMEGA]
-    for j in range(sf.shape[0]):
-        scr[si[j, SH_LEFT], W_ZW2] += 2.0 * sf[j, SH_Z] * ss[j, SS_WIN_L]
-        scr[si[j, SH_RIGHT], W_ZW2] += 2.0 * sf[j, SH_Z] * ss[j, SS_WIN_R]
+    for p in range(eni.shape[0]):
+        scr[eni[p, EN_BODY], W_ZW2] += 2.0 * enf[p, EN_Z] * es[p, ES_WIN]
     resid = np.zeros(max_cluster)
     jac = np.zeros((max_cluster, max_cluster))
     for k in range(ei.shape[0]):  # every element, also those between fixed bodies
         _element_state(k, 0.0, bs, scr, escr, ef, ei)  # h = 0: the state at t = 0 itself
     tqs = np.zeros((ti.shape[0], 2))
-    torque_time(0.0, tf, ti, tab, tqs)
     for c in range(cl.shape[0]):
+        _torque_time(c, 0.0, bi, tf, ti, tab, tqs, btq, cl, cb_idx)
         # h = 0: the trial state is the state at t = 0 itself
         _eval_cluster_once(c, 0.0, bs, scr, resid, jac, escr, bf, bi, ef, ei, tf, ti, tqs,
-                      harm, btq, cl, cb_idx, ce_idx)
+                           harm, btq, cl, cb_idx, ce_idx)
     for i in range(nb):
         if bi[i, B_FIXED] == 1:
             bs[i, S_ACC] = 0.0
@@ -583,265 +1224,17 @@ def initialize(bs, ss, escr, bf, bi, sf, si, ef, ei, tf, ti, tab, harm, btq, cl,
         escr[k, X_CT_PREV] = escr[k, X_CT]
 
 
-@njit(cache=True, inline="always", error_model="numpy")
-def write_output(o, n, h, bs, ubuf, vbuf, ihead, escr, st, acc_e, bf, sf, si, ei, ef,
-                 o_body, o_sht, o_shw, o_elf, o_elct, o_env, o_energy, ss):
-    """Store output sample o (state after step n; step n is in ring slot ihead[j])."""
-    nb = bs.shape[0]
+@njit(cache=True, error_model="numpy")
+def initial_output(h, bs, wav, es, escr, st, acc, out, model):
+    """Output sample 0 (the state at t = 0; every ring's step 0 is in slot 0)."""
+    (bf, bi, sf, si, ef, ei, lel, tf, ti, tab, harm, btq, cl, cb_idx, ce_idx, eni, enf) = model
+    o_body, o_sht, o_shw, o_elf, o_elct, o_env, o_energy = out
     ns = sf.shape[0]
-    ne = ei.shape[0]
-    ke = 0.0
-    for i in range(nb):
-        o_body[o, i, 0] = bs[i, S_THETA]
-        o_body[o, i, 1] = bs[i, S_OMEGA]
-        o_body[o, i, 2] = bs[i, S_ACC]
-        irec = crank_inertia(bf, i, bs[i, S_THETA])
-        ke += 0.5 * (bf[i, B_INERTIA] + irec) * bs[i, S_OMEGA] ** 2
-    eshaft = 0.0
+    for c in range(cl.shape[0]):
+        _cluster_output(c, 0, bs, escr, st, acc, out, bf, lel, cl, cb_idx, ce_idx, ns)
     for j in range(ns):
-        off = si[j, SH_OFF]
-        bl = si[j, SH_LEN]
-        hd = ihead[j]
-        d = sf[j, SH_DELAY]
-        mk = si[j, SH_MID_K]
-        mmu = sf[j, SH_MID_MU]
-        o_sht[o, j] = sf[j, SH_Z] * (_read_back(ubuf, off, bl, hd, mk, mmu)
-                                     - _read_back(vbuf, off, bl, hd, mk, mmu))
-        o_shw[o, j, 0] = ubuf[off + hd]
-        o_shw[o, j, 1] = vbuf[off + hd]
-        o_shw[o, j, 2] = ss[j, SS_U_INT]
-        o_shw[o, j, 3] = ss[j, SS_V_INT]
-        # energy held by the shaft: Z * int_0^tau (u^2 + v^2) ds over the delay lines
-        # (trapezoid over the samples n, n-1, .., n-mm, then the fractional end)
-        mm = int(math.floor(d))
-        p = hd
-        u0 = ubuf[off + p]
-        v0 = vbuf[off + p]
-        a_prev = u0 * u0 + v0 * v0
-        sacc = 0.0
-        for q in range(mm):
-            p = p - 1 if p > 0 else bl - 1
-            u1 = ubuf[off + p]
-            v1 = vbuf[off + p]
-            a1 = u1 * u1 + v1 * v1
-            sacc += 0.5 * (a_prev + a1)
-            a_prev = a1
-        frac = d - mm
-        if frac > 0.0:
-            # p is the slot of step n - mm; the end n - d lies frac before it
-            pe = p - 1 if p > 0 else bl - 1
-            ue = frac * ubuf[off + pe] + (1.0 - frac) * ubuf[off + p]
-            ve = frac * vbuf[off + pe] + (1.0 - frac) * vbuf[off + p]
-            sacc += 0.5 * frac * (a_prev + ue * ue + ve * ve)
-        eshaft += sf[j, SH_Z] * sacc * h
-    velas = 0.0
-    for k in range(ne):
-        f = escr[k, X_F]
-        o_elf[o, k] = f * ef[k, 6] if ei[k, E_CODE] == EL_GEAR_CODE else f
-        o_elct[o, k] = int(escr[k, X_CT])
-        velas += escr[k, X_V]
-    for s in range(ns + ne):
-        o_env[o, s, 0] = st[s, ST_LO]
-        o_env[o, s, 1] = st[s, ST_HI]
-        st[s, ST_LO] = np.inf
-        st[s, ST_HI] = -np.inf
-    o_energy[o, 0] = acc_e[E_WORK]
-    o_energy[o, 1] = ke
-    o_energy[o, 2] = eshaft
-    o_energy[o, 3] = velas
-    o_energy[o, 4] = acc_e[E_DAMP_BODY]
-    o_energy[o, 5] = acc_e[E_DAMP_ELEM]
-    o_energy[o, 6] = acc_e[E_PARAM]
-    o_energy[o, 7] = acc_e[E_ETA]
-
-
-@njit(cache=True, error_model="numpy", _nrt=False, nogil=True)
-def advance(target_step, dt, every, istate, bs, ubuf, vbuf, ss, escr, gc, st, acc_e, scr,
-            resid, jac, ihead, tqs, linv,
-            o_body, o_sht, o_shw, o_elf, o_elct, o_env, o_energy,
-            bf, bi, sf, si, ef, ei, tf, ti, tab, harm, btq, cl, cb_idx, ce_idx, max_cluster):
-    """Advance the state from step istate[0] to `target_step`. Returns a status code.
-
-    istate: [step, failed cluster, residual evaluations so far]. Scratch (any contents):
-    scr (nb, 6), resid (max_cluster,), jac (max_cluster, max_cluster), ihead (ns,) int,
-    tqs (nt, 2). linv: the linear clusters' inverse Jacobians at this dt (prepare_linear).
-    """
-    nb = bs.shape[0]
-    ns = sf.shape[0]
-    ne = ei.shape[0]
-    ncl = cl.shape[0]
-    h = dt
-    n = istate[0]
-    evals = istate[2]
-    for j in range(ns):  # ring slot of step n (the only modulo: once per call)
-        ihead[j] = n % si[j, SH_LEN]
-    while n < target_step:
-        t1 = (n + 1) * h
-        torque_time(t1, tf, ti, tab, tqs)
-        # 1. waves arriving at t1 and the known forcing they bring
-        for i in range(nb):
-            scr[i, W_ZW2] = 0.0
-            scr[i, W_ETAF] = 0.0
-        for j in range(ns):
-            off = si[j, SH_OFF]
-            bl = si[j, SH_LEN]
-            base = si[j, SH_BASE]
-            hd = ihead[j]
-            if base >= 0:  # centred 4-point Lagrange at i0 + mu, i0 = n - base (passive)
-                c0 = sf[j, SH_C0]
-                c1 = sf[j, SH_C1]
-                c2 = sf[j, SH_C2]
-                c3 = sf[j, SH_C3]
-                q0 = _back(hd, base + 1, bl)
-                q1 = _next(q0, bl)
-                q2 = _next(q1, bl)
-                q3 = _next(q2, bl)
-                q0 += off
-                q1 += off
-                q2 += off
-                q3 += off
-                vin = c0 * vbuf[q0] + c1 * vbuf[q1] + c2 * vbuf[q2] + c3 * vbuf[q3]
-                uin = c0 * ubuf[q0] + c1 * ubuf[q1] + c2 * ubuf[q2] + c3 * ubuf[q3]
-            else:  # delay below 2 steps: linear interpolation at n + 1 - delay
-                lk = si[j, SH_LIN_K]
-                lmu = sf[j, SH_LIN_MU]
-                vin = _read_back(vbuf, off, bl, hd, lk, lmu)
-                uin = _read_back(ubuf, off, bl, hd, lk, lmu)
-            ss[j, SS_VIN_NEW] = vin
-            ss[j, SS_UIN_NEW] = uin
-            L = si[j, SH_LEFT]
-            R = si[j, SH_RIGHT]
-            z = sf[j, SH_Z]
-            scr[L, W_ZW2] += 2.0 * z * vin
-            scr[R, W_ZW2] += 2.0 * z * uin
-            ez = sf[j, SH_ETA] * z
-            scr[L, W_ETAF] += 2.0 * ez * (vin - ss[j, SS_WIN_L])
-            scr[R, W_ETAF] += 2.0 * ez * (uin - ss[j, SS_WIN_R])
-        # 2. clusters: trapezoid; linear ones in one evaluation, the others by Newton from
-        # an explicit predictor
-        for i in range(nb):
-            scr[i, W_NEW] = bs[i, S_OMEGA] + h * bs[i, S_ACC] if bi[i, B_FIXED] == 0 else 0.0
-        for c in range(ncl):
-            b0 = cl[c, C_B0]
-            m = cl[c, C_B1] - b0
-            if m == 0:
-                continue
-            if cl[c, C_LINEAR] == 1:
-                _solve_linear(c, h, bs, scr, resid, jac, escr, bf, bi, ef, ei, tf, ti, tqs,
-                              harm, btq, cl, cb_idx, ce_idx, linv)
-                evals += 1
-                continue
-            it = 0
-            err_prev = np.inf
-            while True:
-                _eval_cluster(c, h, bs, scr, resid, jac, escr, bf, bi, ef, ei, tf, ti, tqs,
-                              harm, btq, cl, cb_idx, ce_idx)
-                it += 1
-                for p in range(m):
-                    resid[p] = -resid[p]
-                _solve_inplace(jac, resid, m)
-                err = 0.0
-                for p in range(m):
-                    i = cb_idx[b0 + p]
-                    scr[i, W_NEW] += resid[p]
-                    e = abs(resid[p]) / (1.0 + abs(scr[i, W_NEW]))
-                    if not (e <= err):  # also catches NaN
-                        err = e
-                if err < NEWTON_TOL:
-                    break
-                # converged to rounding: at large angles (|theta| ~ 1e3 rad) the mesh
-                # deflection is a difference of large numbers and the update stalls near 1e-10
-                if it >= 3 and err < NEWTON_STALL and err > 0.5 * err_prev:
-                    break
-                err_prev = err
-                if it > NEWTON_MAXITER or not math.isfinite(err):
-                    istate[0] = n
-                    istate[1] = c
-                    istate[2] = evals
-                    return NEWTON_FAILED
-            evals += it
-        # 3. new state; energy bookkeeping (trapezoid)
-        for i in range(nb):
-            w0 = bs[i, S_OMEGA]
-            w1 = scr[i, W_NEW]
-            scr[i, W_OLD] = w0
-            if bi[i, B_FIXED] == 1:
-                scr[i, W_RNEW] = 0.0
-                scr[i, W_MNEW] = 0.0
-            acc_e[E_WORK] += 0.5 * h * (bs[i, S_MLAST] * w0 + scr[i, W_MNEW] * w1)
-            acc_e[E_DAMP_BODY] += 0.5 * h * bf[i, B_DAMPING] * (w0 * w0 + w1 * w1)
-            th1 = bs[i, S_THETA] + 0.5 * h * (w0 + w1)
-            if bi[i, B_FIXED] == 0:
-                irec1 = crank_inertia(bf, i, th1)
-                bs[i, S_ACC] = ((scr[i, W_RNEW] + scr[i, W_ETAF] / h)
-                                / (bf[i, B_INERTIA] + irec1 + bf[i, B_ETAZ]))
-            else:
-                bs[i, S_ACC] = 0.0
-            bs[i, S_THETA] = th1
-            bs[i, S_OMEGA] = w1
-            bs[i, S_RLAST] = scr[i, W_RNEW]
-            bs[i, S_MLAST] = scr[i, W_MNEW]
-        # departing waves into the delay lines
-        for j in range(ns):
-            L = si[j, SH_LEFT]
-            R = si[j, SH_RIGHT]
-            off = si[j, SH_OFF]
-            bl = si[j, SH_LEN]
-            vin = ss[j, SS_VIN_NEW]
-            uin = ss[j, SS_UIN_NEW]
-            uo = bs[L, S_OMEGA] - vin
-            vo = bs[R, S_OMEGA] - uin
-            hd = ihead[j]
-            prev = off + hd
-            ss[j, SS_U_INT] += 0.5 * h * (ubuf[prev] + uo)
-            ss[j, SS_V_INT] += 0.5 * h * (vbuf[prev] + vo)
-            hd = _next(hd, bl)
-            ihead[j] = hd
-            ubuf[off + hd] = uo
-            vbuf[off + hd] = vo
-            ez = sf[j, SH_ETA] * sf[j, SH_Z]
-            if ez != 0.0:  # work of the end damping torques -eta Z d/dt(omega - 2 w_in)
-                wl0 = scr[L, W_OLD]
-                wl1 = bs[L, S_OMEGA]
-                wr0 = scr[R, W_OLD]
-                wr1 = bs[R, S_OMEGA]
-                acc_e[E_ETA] -= ez * ((wl1 - wl0) - 2.0 * (vin - ss[j, SS_WIN_L])) * 0.5 * (wl0 + wl1)
-                acc_e[E_ETA] -= ez * ((wr1 - wr0) - 2.0 * (uin - ss[j, SS_WIN_R])) * 0.5 * (wr0 + wr1)
-            ss[j, SS_WIN_L] = vin
-            ss[j, SS_WIN_R] = uin
-        for k in range(ne):
-            acc_e[E_DAMP_ELEM] += 0.5 * h * (escr[k, X_PD_PREV] + escr[k, X_PD])
-            acc_e[E_PARAM] += 0.5 * h * (escr[k, X_DV_PREV] + escr[k, X_DV])
-            escr[k, X_PD_PREV] = escr[k, X_PD]
-            escr[k, X_DV_PREV] = escr[k, X_DV]
-            if ei[k, E_CODE] == EL_GEAR_CODE and ef[k, 4] > 0.0:  # meshes with backlash
-                if escr[k, X_CT] != 0.0 and escr[k, X_CT_PREV] == 0.0:
-                    gc[k, G_IMPACTS] += 1
-                if escr[k, X_CT] == 0.0:
-                    gc[k, G_GAP] += 1
-            escr[k, X_CT_PREV] = escr[k, X_CT]
-        n += 1
-        # 4. statistics and envelopes at full rate (shaft mid-span, element torques)
-        for j in range(ns):
-            off = si[j, SH_OFF]
-            bl = si[j, SH_LEN]
-            hd = ihead[j]
-            mk = si[j, SH_MID_K]
-            mmu = sf[j, SH_MID_MU]
-            _stat(st, j, sf[j, SH_Z] * (_read_back(ubuf, off, bl, hd, mk, mmu)
-                                        - _read_back(vbuf, off, bl, hd, mk, mmu)))
-        for k in range(ne):
-            f = escr[k, X_F]
-            _stat(st, ns + k, f * ef[k, 6] if ei[k, E_CODE] == EL_GEAR_CODE else f)
-        # 5. output sample
-        if n % every == 0:
-            write_output(n // every, n, h, bs, ubuf, vbuf, ihead, escr, st, acc_e, bf, sf, si,
-                         ei, ef, o_body, o_sht, o_shw, o_elf, o_elct, o_env, o_energy, ss)
-            for i in range(nb):
-                if not math.isfinite(bs[i, S_OMEGA]):
-                    istate[0] = n
-                    istate[2] = evals
-                    return NOT_FINITE
-    istate[0] = n
-    istate[2] = evals
-    return OK
+        torque, e = _shaft_sample(j, 0, h, wav, sf, si)
+        o_sht[0, j] = torque
+        o_shw[0, j, 0] = wav[si[j, SH_UOFF]]
+        o_shw[0, j, 1] = wav[si[j, SH_VOFF]]
+        o_energy[0, 2] += e

@@ -60,27 +60,33 @@ class Run:
         self.bs = np.zeros((nb, 5))
         self.bs[:, K.S_THETA] = a.theta0
         self.bs[:, K.S_OMEGA] = a.omega0
-        total = int(a.sh_buf_len.sum())
-        self.ubuf = np.zeros(total)
-        self.vbuf = np.zeros(total)
         dt = self.steps.time_step
+        # the delay rings: per shaft the u ring then the v ring, each stored twice in a row;
+        # slot k % ln (k <= 0) holds the wave that left at t = k dt: the initial shaft state
+        self.wav = np.zeros(int(4 * a.sh_buf_len.sum()))
         for j in range(ns):
-            # slot of step k <= 0 holds the wave that left at t = k dt: the initial shaft state
             off, ln = a.sh_buf_off[j], a.sh_buf_len[j]
             k = -np.arange(ln)
             s = np.maximum(k * dt, -driveline.shafts[j].transit_time)
-            self.ubuf[off + (k % ln)] = a.sh_u0[j] - a.sh_slope[j] * s
-            self.vbuf[off + (k % ln)] = a.sh_v0[j] + a.sh_slope[j] * s
-        self.ss = np.zeros((ns, 6))
+            slots = k % ln
+            for copy in (0, ln):
+                self.wav[off + copy + slots] = a.sh_u0[j] - a.sh_slope[j] * s
+                self.wav[off + 2 * ln + copy + slots] = a.sh_v0[j] + a.sh_slope[j] * s
+        self._model = a.packed()
+        bf, bi, sf, si, ef, ei, lel, tf, ti, tab, harm, btq, cl, cb_idx, ce_idx, eni, enf = \
+            self._model
+        # end state: the waves arriving at t = 0 left the far end at -tau
         taus = np.array([sh.transit_time for sh in driveline.shafts])
-        # waves arriving at t = 0 left the far end at -tau
-        self.ss[:, K.SS_WIN_L] = a.sh_v0 - a.sh_slope * taus
-        self.ss[:, K.SS_WIN_R] = a.sh_u0 + a.sh_slope * taus
+        self.es = np.zeros((len(eni), 3))
+        for p in range(len(eni)):
+            j, side = eni[p, K.EN_SHAFT], eni[p, K.EN_SIDE]
+            self.es[p, K.ES_WIN] = (a.sh_v0[j] - a.sh_slope[j] * taus[j] if side == 0
+                                    else a.sh_u0[j] + a.sh_slope[j] * taus[j])
         self.escr = np.zeros((ne, 9))
         self.gc = np.zeros((ne, 2), np.int64)
         nsig = ns + ne
         self.st = np.zeros((nsig, 6))
-        self.acc_e = np.zeros(8)
+        self.acc = np.zeros((len(cl), 5))
         self.o_body = np.zeros((n_out, nb, 3))
         self.o_sht = np.zeros((n_out, ns))
         self.o_shw = np.zeros((n_out, ns, 4))
@@ -88,19 +94,17 @@ class Run:
         self.o_elct = np.zeros((n_out, ne), np.int8)
         self.o_env = np.zeros((n_out, nsig, 2))
         self.o_energy = np.zeros((n_out, len(K.ENERGY_COLUMNS)))
-        self.istate = np.zeros(3, np.int64)
+        self._out = (self.o_body, self.o_sht, self.o_shw, self.o_elf, self.o_elct, self.o_env,
+                     self.o_energy)
+        self.istate = np.zeros(4, np.int64)
         self.wall_time = 0.0
-        self._model = a.packed() + (a.max_cluster,)
-        bf, bi, sf, si, ef, ei, tf, ti, tab, harm, btq, cl, cb_idx, ce_idx, mc = self._model
-        K.initialize(self.bs, self.ss, self.escr, *self._model)
+        K.initialize(self.bs, self.es, self.escr, self._model, a.max_cluster)
         m = np.diff(a.cl_body_ptr)
         self.linv = np.zeros(int((m * m).sum()))
         K.prepare_linear(dt, self.bs, np.zeros((nb, 6)), self.escr.copy(), bf, bi, ef, ei, tf,
                          ti, harm, btq, cl, cb_idx, ce_idx, self.linv)
-        ihead = np.zeros(ns, np.int64)  # ring slot of step 0
-        K.write_output(0, 0, dt, self.bs, self.ubuf, self.vbuf, ihead, self.escr, self.st,
-                       self.acc_e, bf, sf, si, ei, ef, self.o_body, self.o_sht, self.o_shw,
-                       self.o_elf, self.o_elct, self.o_env, self.o_energy, self.ss)
+        K.initial_output(dt, self.bs, self.wav, self.es, self.escr, self.st, self.acc,
+                         self._out, self._model)
         first = np.concatenate([self.o_sht[0], self.o_elf[0]])
         self.st[:, K.ST_SUM] = first
         self.st[:, K.ST_SQ] = first**2
@@ -110,12 +114,13 @@ class Run:
         self.st[:, K.ST_HI] = -np.inf
         self.o_env[0, :, 0] = first
         self.o_env[0, :, 1] = first
-        mc = self._model[-1]
-        scratch = (np.zeros((nb, 6)), np.zeros(mc), np.zeros((mc, mc)), ihead,
-                   np.zeros((len(a.tq_code), 2)), self.linv)
-        self._state = (self.istate, self.bs, self.ubuf, self.vbuf, self.ss, self.escr,
-                       self.gc, self.st, self.acc_e, *scratch, self.o_body, self.o_sht, self.o_shw,
-                       self.o_elf, self.o_elct, self.o_env, self.o_energy)
+        mc = a.max_cluster
+        blk = a.block
+        self._state = (self.bs, self.wav, self.es, np.zeros(len(eni), np.int64), self.escr,
+                       self.gc, self.st, self.acc, np.zeros((nb, 6)), np.zeros(mc),
+                       np.zeros((mc, mc)), np.zeros((len(a.tq_code), 2)), self.linv,
+                       np.zeros((len(eni), blk)), np.zeros((nb, blk)), np.zeros((nb, blk)),
+                       np.zeros((nb + 1, blk)))
 
     # -- progress -----------------------------------------------------------------------
     @property
@@ -159,13 +164,14 @@ class Run:
             target = min(self.steps.n_steps, self.step + max(1, round(seconds / self.steps.time_step)))
         t0 = _time.perf_counter()
         status = kernel.advance(target, self.steps.time_step, self.steps.output_every,
-                                *self._state, *self._model)
+                                self.asm.block, self.istate, self._state, self._out,
+                                self._model)
         self.wall_time += _time.perf_counter() - t0
         if status != kernel.OK:
             self._raise(status)
 
     def _raise(self, status: int) -> None:
-        t = self.time
+        t = int(self.istate[kernel.I_FAIL_STEP]) * self.steps.time_step
         if status == kernel.NEWTON_FAILED:
             c = int(self.istate[1])
             a = self.asm
