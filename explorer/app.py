@@ -193,6 +193,8 @@ class Explorer:
                                               hint="driveline files in assets/")
         self.preset_select.on_update(self._on_preset)
         self.about = gui.add_markdown("")
+        # never animated: the striped animation repaints the page at 60 Hz, about a
+        # fifth of a core in software rendering, taken from the solver on a small machine
         self.progress = gui.add_progress_bar(0.0, animated=False)
         self.status = gui.add_markdown("starting…")
         self.pin_button = gui.add_button("Pin as baseline", icon=viser.Icon.PIN,
@@ -341,7 +343,6 @@ class Explorer:
         posted = time.perf_counter()
         gen = self.worker.post(runs)
         self._started[gen] = posted
-        self.progress.animated = True
         return gen
 
     # -- Sink: called from the worker thread --------------------------------------------------
@@ -419,7 +420,6 @@ class Explorer:
 
         def done() -> None:
             self.progress.value = 100.0
-            self.progress.animated = False
             if text is not None:
                 self.status.content = text
         self.worker.publish_if_current(generation, done)

@@ -79,9 +79,11 @@ class Chunking:
         target_wall: wall time a chunk should take [s]; chunks after the first are sized
             from the measured speed so a newer request waits at most about this long.
         publish_interval: least wall time between two partial results [s] after the
-            first one, which follows the first chunk (each one rebuilds and sends the
-            plots, and the browser redraws them: a page busy redrawing answers the next
-            slider move late, and takes CPU from the solver on a small machine).
+            first one, which follows the first chunk. Each one rebuilds and sends the
+            plots and the browser redraws them: a page busy redrawing answers the next
+            slider move late, and takes CPU from the solver on a small machine (every
+            0.5 s cost about a quarter of a core in headless Chromium, every 1 s half
+            that).
         final_soon: no partial result (after the first) when the run is expected to end
             within this wall time [s]: the complete result follows at once, and a page
             still drawing the partial one would show it later.
@@ -91,7 +93,7 @@ class Chunking:
     first_wall: float = 0.008
     largest: float = 0.25
     target_wall: float = 0.008
-    publish_interval: float = 0.5
+    publish_interval: float = 1.0
     final_soon: float = 0.25
 
 

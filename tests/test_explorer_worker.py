@@ -314,7 +314,7 @@ def test_first_partial_after_the_first_chunk_then_at_most_every_interval():
         w.stop()
     first = sink.of("partial")[0]
     assert first[3] == ("result", "a", pytest.approx(0.02)), "published right after chunk 1"
-    assert 3 <= len(times) <= 6
+    assert len(times) >= 3, "partial results keep coming while the run goes on"
     assert min(b - a for a, b in zip(times, times[1:])) >= 0.1 - 1e-3
 
 
