@@ -78,8 +78,10 @@ class Chunking:
         largest: simulated time of the longest chunk [s].
         target_wall: wall time a chunk should take [s]; chunks after the first are sized
             from the measured speed so a newer request waits at most about this long.
+        second_publish: wall time from the first partial result (after the first chunk,
+            a sliver of the run) to the second [s], which shows a good part of it.
         publish_interval: least wall time between two partial results [s] after the
-            first one, which follows the first chunk. Each one rebuilds and sends the
+            second one. Each one rebuilds and sends the
             plots and the browser redraws them: a page busy redrawing answers the next
             slider move late, and takes CPU from the solver on a small machine (every
             0.5 s cost about a quarter of a core in headless Chromium, every 1 s half
@@ -93,6 +95,7 @@ class Chunking:
     first_wall: float = 0.008
     largest: float = 0.25
     target_wall: float = 0.008
+    second_publish: float = 0.25
     publish_interval: float = 1.0
     final_soon: float = 0.25
 
@@ -283,8 +286,9 @@ class SolverWorker:
             if published == 0:
                 due = True
             else:
+                wait = c.second_publish if published == 1 else c.publish_interval
                 left = (duration - run.time) / speed if speed else float("inf")
-                due = now - last_publish >= c.publish_interval and left > c.final_soon
+                due = now - last_publish >= wait and left > c.final_soon
             if due:
                 published += 1
                 last_publish = now

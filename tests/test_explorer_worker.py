@@ -107,8 +107,8 @@ def worker(made):
         return run
 
     w = SolverWorker(make_run, sink, chunking=Chunking(first=0.05, first_wall=0.005, largest=0.1,
-                                                     target_wall=0.005, publish_interval=0.0,
-                                                     final_soon=0.0))
+                                                     target_wall=0.005, second_publish=0.0,
+                                                     publish_interval=0.0, final_soon=0.0))
     sink.worker = w
     yield w, sink
     w.stop()
@@ -303,8 +303,8 @@ def _timed_sink_worker(chunking):
 
 def test_first_partial_after_the_first_chunk_then_at_most_every_interval():
     w, sink, times, made = _timed_sink_worker(Chunking(
-        first=0.02, first_wall=0.005, largest=0.05, target_wall=0.005, publish_interval=0.1,
-        final_soon=0.0))
+        first=0.02, first_wall=0.005, largest=0.05, target_wall=0.005, second_publish=0.05,
+        publish_interval=0.1, final_soon=0.0))
     FakeRun.wall_per_second = 0.5  # a run of 1 s takes 0.5 s
     try:
         w.post([RunSpec("current", FakeDriveline("a"))])
@@ -315,7 +315,8 @@ def test_first_partial_after_the_first_chunk_then_at_most_every_interval():
     first = sink.of("partial")[0]
     assert first[3] == ("result", "a", pytest.approx(0.02)), "published right after chunk 1"
     assert len(times) >= 3, "partial results keep coming while the run goes on"
-    assert min(b - a for a, b in zip(times, times[1:])) >= 0.1 - 1e-3
+    assert times[1] - times[0] >= 0.05 - 1e-3, "the second one after second_publish"
+    assert min(b - a for a, b in zip(times[1:], times[2:])) >= 0.1 - 1e-3
 
 
 def test_no_partial_result_just_before_the_end():
