@@ -283,7 +283,10 @@ def full_breakdown(probe: ServerProbe, lat: dict, key: float, drawn: float) -> d
         "chunks": len(chunks),
         "between chunks_s": ((done[0][2] if done else drawn) - chunks[0][1]) / 1e3
                             - sum(c[2] - c[1] for c in chunks) / 1e3 if chunks else None,
-        "partial torque plots": sum(1 for e in figs if not e[2]["complete"]),
+        "partial torque plots": sum(1 for e in figs if not e[2]["complete"]
+                                    and e[2]["thread"] != "playback"),
+        "plot updates sent by playback": sum(1 for e in probe.of("figure", start, drawn)
+                                             if e[2]["thread"] == "playback"),
         "plot bytes sent": sum(e[2]["bytes"] for e in probe.of("figure", start, drawn)),
         "gc pauses_ms": sum(e[2] for e in probe.of("gc", callback, drawn)),
     })
@@ -302,18 +305,16 @@ def full_breakdown(probe: ServerProbe, lat: dict, key: float, drawn: float) -> d
 
 
 def summarize(rows: list[dict]) -> dict:
-    keys = [k for k in rows[0] if isinstance(rows[0][k], (int, float)) and k != "generation"]
-    for r in rows[1:]:
-        keys += [k for k in r if k not in keys and isinstance(r[k], (int, float))
-                 and not isinstance(r[k], bool) and k != "generation"]
-    out = {}
+    """Median and worst of every numeric part over the changes."""
+    keys: list[str] = []
+    for r in rows:
+        keys += [k for k, v in r.items() if k not in keys and k != "generation"
+                 and isinstance(v, (int, float)) and not isinstance(v, bool)]
+    out: dict = {}
     for k in keys:
-        if isinstance(rows[0].get(k), bool):
-            continue
         vals = [r[k] for r in rows if isinstance(r.get(k), (int, float))
                 and not isinstance(r.get(k), bool)]
-        if vals:
-            out[k] = {"median": round(statistics.median(vals), 1), "worst": round(max(vals), 1)}
+        out[k] = {"median": round(statistics.median(vals), 1), "worst": round(max(vals), 1)}
     out["cache hits"] = sum(1 for r in rows if r.get("cache_hit"))
     return out
 
