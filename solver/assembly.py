@@ -320,7 +320,8 @@ class Assembly:
         m = np.diff(self.cl_body_ptr)
         inv_off = np.concatenate([[0], np.cumsum(m * m)[:-1]]) if ncl else m
         # kinds (kernel KIND_*): one free body without elements, or two free bodies and one
-        # element, linear with constant external torques, are solved in registers
+        # element, are solved with their state in registers (linear with constant external
+        # torques in closed form, the others by Newton)
         n_el = np.diff(self.cl_el_ptr)
         simple = np.zeros(ncl, np.int64)
 
@@ -329,9 +330,15 @@ class Assembly:
             return all(self.tq_code[k] == TQ_CONSTANT for k in tqs)
 
         for c in range(ncl):
-            if self.cl_linear[c] != 1:
-                continue
             bodies = self.cl_body_idx[self.cl_body_ptr[c]:self.cl_body_ptr[c + 1]]
+            if self.cl_linear[c] != 1:  # Newton; one body, or two and one element
+                if m[c] == 1 and n_el[c] == 0:
+                    simple[c] = 3
+                elif m[c] == 2 and n_el[c] == 1:
+                    k = self.cl_el_idx[self.cl_el_ptr[c]]
+                    if not (self.fixed[self.el_a[k]] or self.fixed[self.el_b[k]]):
+                        simple[c] = 4
+                continue
             if not all(constant_torques(i) for i in bodies):
                 continue
             if m[c] == 1 and n_el[c] == 0:

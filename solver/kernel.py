@@ -24,12 +24,14 @@ own before the others: the waves it reads in those steps left the far ends befor
 began. advance() therefore, per block: reads the arriving waves of every shaft end for all
 steps of the block (one vectorisable pass), advances cluster 0 for the block, then cluster 1,
 ..., writes the departing waves of every shaft end, and does the shafts' own bookkeeping
-(mid-span torque, statistics, stored energy). Two cluster kinds run with their whole state in
-registers: one free body with constant torques and no element (KIND_SIMPLE), and two free
-bodies joined by one linear element (KIND_PAIR) -- the links of a chain of shafts, springs
-and linear couplings. Results do not depend on the block length (each cluster does the same
-arithmetic in the same order; energy sums are kept per cluster and added in cluster order), so
-a run advanced in chunks is bit-for-bit the same run.
+(mid-span torque, statistics, stored energy). The common cluster kinds run with their whole
+state in registers: one free body without elements (KIND_SIMPLE: linear with constant
+torques; KIND_NSINGLE: Newton, e.g. a motor rotor or a crank throw), and two free bodies joined
+by one element (KIND_PAIR: linear, the links of a chain of shafts, springs and linear
+couplings; KIND_NPAIR: Newton, a gear mesh or a non-linear coupling), with the arithmetic of
+the generic path. Results do not depend on the block length (each cluster does the same
+arithmetic in the same order; energy sums are kept per cluster and added in cluster order),
+so a run advanced in chunks is bit-for-bit the same run.
 
 Delay lines are rings of `bl` slots (one per shaft and direction), stored twice in a row
 (slot p at p and p + bl) so that the 4 consecutive samples of an interpolation never wrap.
@@ -81,8 +83,9 @@ TF_BASE_ORDER = 2
 Q_TAB, Q_RIPPLE = range(2)
 # cl: cluster ints (bodies, elements, shaft ends: ranges into cb_idx, ce_idx, the ends)
 C_B0, C_B1, C_E0, C_E1, C_LINEAR, C_INV_OFF, C_N0, C_N1, C_KIND = range(9)
-# cluster kinds: Newton or generic linear step; one body; two bodies and one element
-KIND_GENERIC, KIND_SIMPLE, KIND_PAIR = range(3)
+# cluster kinds: generic (linear step or Newton); linear: one body, two bodies and one
+# element; non-linear (Newton): one body, two bodies and one element
+KIND_GENERIC, KIND_SIMPLE, KIND_PAIR, KIND_NSINGLE, KIND_NPAIR = range(5)
 # stats columns
 ST_SUM, ST_SQ, ST_MAX, ST_MIN, ST_LO, ST_HI = range(6)
 # gear counters (gc): impacts, gap steps
@@ -259,8 +262,12 @@ def element_force(code, ef, k, ta, tb, wa, wb):
         c = ef[k, 5]
         ra = ef[k, 6]
         rb = ef[k, 7]
-        kk = k0 * (1.0 + eps * math.cos(arg))
-        dk = -k0 * eps * ef[k, 2] * math.sin(arg)
+        if eps != 0.0:
+            kk = k0 * (1.0 + eps * math.cos(arg))
+            dk = -k0 * eps * ef[k, 2] * math.sin(arg)
+        else:
+            kk = k0
+            dk = 0.0
         d = ra * ta - rb * tb
         v = ra * wa - rb * wb
         if half == 0.0:  # both flanks in contact: linear
@@ -981,9 +988,321 @@ def _pair_block(c, n, nk, rem0, every, h, bs, escr, st, acc, zwb, etb, wb, linv,
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _cluster_block(c, n, nk, rem0, every, h, state, out, model, ns):
-    """Advance cluster c from step n by nk steps (rem0: steps to the next output sample);
-    the arriving waves are in winb/zwb/etb, the new speeds go to wb.
+def _body_terms(i, th, th1, w1, h, zw, bf, bi, tf, ti, tqs, harm, btq):
+    """(R(t1), dR/dw+, M(t1), a) of body i at the trial speed w1 (angles th -> th1): the
+    terms of _eval_cluster for one body; a = I(theta_bar) + eta Z."""
+    irec_b = crank_inertia(bf, i, 0.5 * (th + th1))
+    _, direc1 = crank_terms(bf, i, th1)
+    mt, dmt = body_torque(i, th1, w1, h, bi, tf, ti, tqs, harm, btq)
+    d = bf[i, B_DAMPING]
+    z = bf[i, B_ZSUM]
+    r1 = mt - d * w1 - 0.5 * direc1 * w1 * w1 - z * w1 + zw
+    dr1 = dmt - d - direc1 * w1 - z
+    return r1, dr1, mt, bf[i, B_INERTIA] + irec_b + bf[i, B_ETAZ]
+
+
+@njit(cache=True, error_model="numpy", _nrt=False, nogil=True)
+def _newton_single_block(c, n, nk, rem0, every, h, state, out, model):
+    """One free body without elements, non-linear torques or a crank: Newton per step
+    (the arithmetic of _newton_step for m = 1) with the state in registers.
+
+    Returns (status, residual evaluations, step of a failure)."""
+    (bs, wav, es, eslot, escr, gc, st, acc, scr, resid, jac, tqs, linv, winb, zwb, etb,
+     wb) = state
+    (bf, bi, sf, si, ef, ei, lel, tf, ti, tab, harm, btq, cl, cb_idx, ce_idx, eni, enf) = model
+    o_body, o_sht, o_shw, o_elf, o_elct, o_env, o_energy = out
+    i = cb_idx[cl[c, C_B0]]
+    hh = 0.5 * h
+    inertia = bf[i, B_INERTIA]
+    etaz = bf[i, B_ETAZ]
+    d = bf[i, B_DAMPING]
+    th = bs[i, S_THETA]
+    w = bs[i, S_OMEGA]
+    r = bs[i, S_RLAST]
+    mlast = bs[i, S_MLAST]
+    ac = bs[i, S_ACC]
+    work = acc[c, A_WORK]
+    damp = acc[c, A_DAMP_BODY]
+    eta = acc[c, A_ETA]
+    evals = 0
+    rem = rem0
+    for k in range(nk):
+        s = n + k
+        _torque_time(c, (s + 1) * h, bi, tf, ti, tab, tqs, btq, cl, cb_idx)
+        zw = zwb[i, k]
+        ef = etb[i, k]
+        w1 = w + h * ac
+        it = 0
+        err_prev = np.inf
+        while True:
+            th1 = th + hh * (w + w1)
+            r1, dr1, mt, a = _body_terms(i, th, th1, w1, h, zw, bf, bi, tf, ti, tqs, harm, btq)
+            it += 1
+            dw = -(a * (w1 - w) - ef - hh * (r + r1)) / (a - hh * dr1)
+            w1 += dw
+            err = abs(dw) / (1.0 + abs(w1))
+            if err < NEWTON_TOL:
+                break
+            if it >= 3 and err < NEWTON_STALL and err > 0.5 * err_prev:
+                break
+            err_prev = err
+            if it > NEWTON_MAXITER or not math.isfinite(err):
+                return NEWTON_FAILED, evals + it, s
+        evals += it
+        work += hh * (mlast * w + mt * w1)
+        damp += hh * d * (w * w + w1 * w1)
+        eta -= 0.5 * (w + w1) * (etaz * (w1 - w) - ef)
+        th1 = th + hh * (w + w1)
+        if bf[i, B_HAS_CRANK] == 0.0:
+            ac = (r1 + ef / h) * bf[i, B_INV_A]
+        else:
+            ac = (r1 + ef / h) / (inertia + crank_inertia(bf, i, th1) + etaz)
+        th = th1
+        w = w1
+        r = r1
+        mlast = mt
+        wb[i, k] = w
+        rem -= 1
+        if rem == 0:
+            rem = every
+            o = (s + 1) // every
+            o_body[o, i, 0] = th
+            o_body[o, i, 1] = w
+            o_body[o, i, 2] = ac
+            o_energy[o, 0] += work
+            o_energy[o, 1] += 0.5 * (inertia + crank_inertia(bf, i, th)) * w * w
+            o_energy[o, 4] += damp
+            o_energy[o, 5] += acc[c, A_DAMP_ELEM]
+            o_energy[o, 6] += acc[c, A_PARAM]
+            o_energy[o, 7] += eta
+            if not math.isfinite(w):
+                return NOT_FINITE, evals, s + 1
+    bs[i, S_THETA] = th
+    bs[i, S_OMEGA] = w
+    bs[i, S_RLAST] = r
+    bs[i, S_MLAST] = mlast
+    bs[i, S_ACC] = ac
+    acc[c, A_WORK] = work
+    acc[c, A_DAMP_BODY] = damp
+    acc[c, A_ETA] = eta
+    return OK, evals, 0
+
+
+@njit(cache=True, error_model="numpy", _nrt=False, nogil=True)
+def _newton_pair_block(c, n, nk, rem0, every, h, state, out, model, ns):
+    """Two free bodies joined by one element, non-linear: Newton per step (the arithmetic
+    of _newton_step for m = 2) with the state in registers.
+
+    Returns (status, residual evaluations, step of a failure)."""
+    (bs, wav, es, eslot, escr, gc, st, acc, scr, resid, jac, tqs, linv, winb, zwb, etb,
+     wb) = state
+    (bf, bi, sf, si, ef, ei, lel, tf, ti, tab, harm, btq, cl, cb_idx, ce_idx, eni, enf) = model
+    o_body, o_sht, o_shw, o_elf, o_elct, o_env, o_energy = out
+    e = ce_idx[cl[c, C_E0]]
+    code = ei[e, E_CODE]
+    ia = ei[e, E_A]
+    ib = ei[e, E_B]
+    hh = 0.5 * h
+    scale = lel[e, L_SCALE]
+    backlash = lel[e, L_GEAR] == 2.0
+    ina = bf[ia, B_INERTIA]
+    inb = bf[ib, B_INERTIA]
+    eza = bf[ia, B_ETAZ]
+    ezb = bf[ib, B_ETAZ]
+    da = bf[ia, B_DAMPING]
+    db = bf[ib, B_DAMPING]
+    tha = bs[ia, S_THETA]
+    wa = bs[ia, S_OMEGA]
+    ra = bs[ia, S_RLAST]
+    ma = bs[ia, S_MLAST]
+    aca = bs[ia, S_ACC]
+    thb = bs[ib, S_THETA]
+    wbb = bs[ib, S_OMEGA]
+    rb = bs[ib, S_RLAST]
+    mb = bs[ib, S_MLAST]
+    acb = bs[ib, S_ACC]
+    work = acc[c, A_WORK]
+    damp = acc[c, A_DAMP_BODY]
+    eta = acc[c, A_ETA]
+    dele = acc[c, A_DAMP_ELEM]
+    par = acc[c, A_PARAM]
+    s_ = ns + e
+    s_sum = st[s_, ST_SUM]
+    s_sq = st[s_, ST_SQ]
+    s_lo = st[s_, ST_LO]
+    s_hi = st[s_, ST_HI]
+    pd_prev = escr[e, X_PD_PREV]
+    dv_prev = escr[e, X_DV_PREV]
+    ct_prev = escr[e, X_CT_PREV]
+    f = escr[e, X_F]
+    fe = escr[e, X_FE]
+    ct = escr[e, X_CT]
+    ve = escr[e, X_V]
+    pd = escr[e, X_PD]
+    dv = escr[e, X_DV]
+    impacts = 0
+    gaps = 0
+    evals = 0
+    rem = rem0
+    for k in range(nk):
+        s = n + k
+        _torque_time(c, (s + 1) * h, bi, tf, ti, tab, tqs, btq, cl, cb_idx)
+        zwa = zwb[ia, k]
+        zwo = zwb[ib, k]
+        efa = etb[ia, k]
+        efb = etb[ib, k]
+        wa1 = wa + h * aca
+        wb1 = wbb + h * acb
+        it = 0
+        err_prev = np.inf
+        while True:
+            tha1 = tha + hh * (wa + wa1)
+            thb1 = thb + hh * (wbb + wb1)
+            r1a, dra, mta, a_a = _body_terms(ia, tha, tha1, wa1, h, zwa, bf, bi, tf, ti, tqs,
+                                             harm, btq)
+            r1b, drb, mtb, a_b = _body_terms(ib, thb, thb1, wb1, h, zwo, bf, bi, tf, ti, tqs,
+                                             harm, btq)
+            f, fe, fd, fv, ga, gb, ve, dve, ctn = element_force(code, ef, e, tha1, thb1, wa1,
+                                                                wb1)
+            it += 1
+            kk = fd * hh + fv
+            r1a -= ga * f
+            r1b += gb * f
+            res_a = a_a * (wa1 - wa) - efa - hh * (ra + r1a)
+            res_b = a_b * (wb1 - wbb) - efb - hh * (rb + r1b)
+            j_aa = a_a - hh * dra + hh * ga * ga * kk
+            j_bb = a_b - hh * drb + hh * gb * gb * kk
+            j_ab = -hh * ga * gb * kk
+            det = j_aa * j_bb - j_ab * j_ab
+            dwa = (j_bb * -res_a - j_ab * -res_b) / det
+            dwb = (j_aa * -res_b - j_ab * -res_a) / det
+            wa1 += dwa
+            wb1 += dwb
+            err = abs(dwa) / (1.0 + abs(wa1))
+            eb = abs(dwb) / (1.0 + abs(wb1))
+            if not (eb <= err):
+                err = eb
+            if err < NEWTON_TOL:
+                break
+            if it >= 3 and err < NEWTON_STALL and err > 0.5 * err_prev:
+                break
+            err_prev = err
+            if it > NEWTON_MAXITER or not math.isfinite(err):
+                return NEWTON_FAILED, evals + it, s
+        evals += it
+        ct = float(ctn)
+        dv = dve * wa1
+        pd = (f - fe) * (ga * wa1 - gb * wb1)
+        # bodies (as _update_bodies)
+        work += hh * (ma * wa + mta * wa1) + hh * (mb * wbb + mtb * wb1)
+        damp += hh * da * (wa * wa + wa1 * wa1) + hh * db * (wbb * wbb + wb1 * wb1)
+        eta -= (0.5 * (wa + wa1) * (eza * (wa1 - wa) - efa)
+                + 0.5 * (wbb + wb1) * (ezb * (wb1 - wbb) - efb))
+        tha1 = tha + hh * (wa + wa1)
+        thb1 = thb + hh * (wbb + wb1)
+        if bf[ia, B_HAS_CRANK] == 0.0:
+            aca = (r1a + efa / h) * bf[ia, B_INV_A]
+        else:
+            aca = (r1a + efa / h) / (ina + crank_inertia(bf, ia, tha1) + eza)
+        if bf[ib, B_HAS_CRANK] == 0.0:
+            acb = (r1b + efb / h) * bf[ib, B_INV_A]
+        else:
+            acb = (r1b + efb / h) / (inb + crank_inertia(bf, ib, thb1) + ezb)
+        tha = tha1
+        thb = thb1
+        wa = wa1
+        wbb = wb1
+        ra = r1a
+        rb = r1b
+        ma = mta
+        mb = mtb
+        wb[ia, k] = wa
+        wb[ib, k] = wbb
+        # element (as _after_elements)
+        dele += hh * (pd_prev + pd)
+        par += hh * (dv_prev + dv)
+        pd_prev = pd
+        dv_prev = dv
+        if backlash:
+            if ct != 0.0 and ct_prev == 0.0:
+                impacts += 1
+            if ct == 0.0:
+                gaps += 1
+        ct_prev = ct
+        x = f * scale
+        s_sum += x
+        s_sq += x * x
+        if x > s_hi:
+            s_hi = x
+        if x < s_lo:
+            s_lo = x
+        rem -= 1
+        if rem == 0:
+            rem = every
+            q = (s + 1) // every
+            o_body[q, ia, 0] = tha
+            o_body[q, ia, 1] = wa
+            o_body[q, ia, 2] = aca
+            o_body[q, ib, 0] = thb
+            o_body[q, ib, 1] = wbb
+            o_body[q, ib, 2] = acb
+            o_elf[q, e] = x
+            o_elct[q, e] = int(ct)
+            o_env[q, s_, 0] = s_lo
+            o_env[q, s_, 1] = s_hi
+            if s_hi > st[s_, ST_MAX]:
+                st[s_, ST_MAX] = s_hi
+            if s_lo < st[s_, ST_MIN]:
+                st[s_, ST_MIN] = s_lo
+            s_lo = np.inf
+            s_hi = -np.inf
+            o_energy[q, 0] += work
+            o_energy[q, 1] += (0.5 * (ina + crank_inertia(bf, ia, tha)) * wa * wa
+                               + 0.5 * (inb + crank_inertia(bf, ib, thb)) * wbb * wbb)
+            o_energy[q, 3] += ve
+            o_energy[q, 4] += damp
+            o_energy[q, 5] += dele
+            o_energy[q, 6] += par
+            o_energy[q, 7] += eta
+            if not (math.isfinite(wa) and math.isfinite(wbb)):
+                return NOT_FINITE, evals, s + 1
+    bs[ia, S_THETA] = tha
+    bs[ia, S_OMEGA] = wa
+    bs[ia, S_RLAST] = ra
+    bs[ia, S_MLAST] = ma
+    bs[ia, S_ACC] = aca
+    bs[ib, S_THETA] = thb
+    bs[ib, S_OMEGA] = wbb
+    bs[ib, S_RLAST] = rb
+    bs[ib, S_MLAST] = mb
+    bs[ib, S_ACC] = acb
+    acc[c, A_WORK] = work
+    acc[c, A_DAMP_BODY] = damp
+    acc[c, A_ETA] = eta
+    acc[c, A_DAMP_ELEM] = dele
+    acc[c, A_PARAM] = par
+    st[s_, ST_SUM] = s_sum
+    st[s_, ST_SQ] = s_sq
+    st[s_, ST_LO] = s_lo
+    st[s_, ST_HI] = s_hi
+    escr[e, X_F] = f
+    escr[e, X_FE] = fe
+    escr[e, X_CT] = ct
+    escr[e, X_V] = ve
+    escr[e, X_PD] = pd
+    escr[e, X_DV] = dv
+    escr[e, X_PD_PREV] = pd_prev
+    escr[e, X_DV_PREV] = dv_prev
+    escr[e, X_CT_PREV] = ct_prev
+    gc[e, G_IMPACTS] += impacts
+    gc[e, G_GAP] += gaps
+    return OK, evals, 0
+
+
+@njit(cache=True, error_model="numpy", _nrt=False, nogil=True)
+def _generic_block(c, n, nk, rem0, every, h, state, out, model, ns):
+    """Any other cluster, step by step: the closed-form linear step with the inverse
+    Jacobian, or Newton (compiled on its own, not inlined).
 
     Returns (status, residual evaluations, step of a failure)."""
     (bs, wav, es, eslot, escr, gc, st, acc, scr, resid, jac, tqs, linv, winb, zwb, etb,
@@ -991,17 +1310,6 @@ def _cluster_block(c, n, nk, rem0, every, h, state, out, model, ns):
     (bf, bi, sf, si, ef, ei, lel, tf, ti, tab, harm, btq, cl, cb_idx, ce_idx, eni, enf) = model
     b0 = cl[c, C_B0]
     m = cl[c, C_B1] - b0
-    kind = cl[c, C_KIND]
-    if kind == KIND_SIMPLE:
-        if not _simple_block(c, n, nk, rem0, every, h, bs, scr, acc, zwb, etb, wb, linv, out,
-                             bf, cl, cb_idx):
-            return NOT_FINITE, nk, n + nk
-        return OK, nk, 0
-    if kind == KIND_PAIR:
-        if not _pair_block(c, n, nk, rem0, every, h, bs, escr, st, acc, zwb, etb, wb, linv,
-                           out, bf, bi, ei, lel, cl, ce_idx, ns):
-            return NOT_FINITE, nk, n + nk
-        return OK, nk, 0
     evals = 0
     linear = cl[c, C_LINEAR] == 1
     rem = rem0
@@ -1037,6 +1345,35 @@ def _cluster_block(c, n, nk, rem0, every, h, state, out, model, ns):
                 if not math.isfinite(bs[cb_idx[p], S_OMEGA]):
                     return NOT_FINITE, evals, s + 1
     return OK, evals, 0
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _cluster_block(c, n, nk, rem0, every, h, state, out, model, ns):
+    """Advance cluster c from step n by nk steps (rem0: steps to the next output sample);
+    the arriving waves are in winb/zwb/etb, the new speeds go to wb.
+
+    Returns (status, residual evaluations, step of a failure)."""
+    (bs, wav, es, eslot, escr, gc, st, acc, scr, resid, jac, tqs, linv, winb, zwb, etb,
+     wb) = state
+    (bf, bi, sf, si, ef, ei, lel, tf, ti, tab, harm, btq, cl, cb_idx, ce_idx, eni, enf) = model
+    b0 = cl[c, C_B0]
+    m = cl[c, C_B1] - b0
+    kind = cl[c, C_KIND]
+    if kind == KIND_SIMPLE:
+        if not _simple_block(c, n, nk, rem0, every, h, bs, scr, acc, zwb, etb, wb, linv, out,
+                             bf, cl, cb_idx):
+            return NOT_FINITE, nk, n + nk
+        return OK, nk, 0
+    if kind == KIND_PAIR:
+        if not _pair_block(c, n, nk, rem0, every, h, bs, escr, st, acc, zwb, etb, wb, linv,
+                           out, bf, bi, ei, lel, cl, ce_idx, ns):
+            return NOT_FINITE, nk, n + nk
+        return OK, nk, 0
+    if kind == KIND_NSINGLE:
+        return _newton_single_block(c, n, nk, rem0, every, h, state, out, model)
+    if kind == KIND_NPAIR:
+        return _newton_pair_block(c, n, nk, rem0, every, h, state, out, model, ns)
+    return _generic_block(c, n, nk, rem0, every, h, state, out, model, ns)
 
 
 @njit(cache=True, inline="always", error_model="numpy")
