@@ -219,6 +219,61 @@ def body_torque(i, th, w, h, bi, tf, ti, tqs, harm, btq):
 
 
 @njit(cache=True, inline="always", error_model="numpy")
+def gear_force(ef, k, ta, tb, wa, wb, x0, s0, c0):
+    """element_force of gear mesh k, given sin and cos of the mesh angle at x0 (near
+    teeth_from * theta_a + phase: Newton iterations reuse those of their first one)."""
+    k0 = ef[k, 0]
+    eps = ef[k, 1]
+    arg = ef[k, 2] * ta + ef[k, 3]
+    half = 0.5 * ef[k, 4]
+    c = ef[k, 5]
+    ra = ef[k, 6]
+    rb = ef[k, 7]
+    if eps != 0.0:
+        # sin, cos of arg from those at x0 (arg - x0: a Newton correction, << 1e-3 rad)
+        dx = arg - x0
+        if dx == 0.0:
+            sn = s0
+            cs = c0
+        elif abs(dx) < 1e-3:
+            cd = 1.0 - 0.5 * dx * dx * (1.0 - dx * dx / 12.0)
+            sd = dx * (1.0 - dx * dx / 6.0)
+            sn = s0 * cd + c0 * sd
+            cs = c0 * cd - s0 * sd
+        else:
+            sn = math.sin(arg)
+            cs = math.cos(arg)
+        kk = k0 * (1.0 + eps * cs)
+        dk = -k0 * eps * ef[k, 2] * sn
+    else:
+        kk = k0
+        dk = 0.0
+    d = ra * ta - rb * tb
+    v = ra * wa - rb * wb
+    if half == 0.0:  # both flanks in contact: linear
+        ct = 1 if d > 0.0 else (-1 if d < 0.0 else 0)
+        return kk * d + c * v, kk * d, kk, c, ra, rb, 0.5 * kk * d * d, 0.5 * dk * d * d, ct
+    if d > half:
+        p = d - half
+        ct = 1
+    elif d < -half:
+        p = d + half
+        ct = -1
+    else:
+        return 0.0, 0.0, 0.0, 0.0, ra, rb, 0.0, 0.0, 0
+    fe = kk * p
+    fd = c * v
+    lim = abs(fe)
+    ve = 0.5 * kk * p * p
+    dve = 0.5 * dk * p * p
+    if fd > lim:  # damping limited to |F_elastic|: never tensile, continuous at impact
+        return fe + lim, fe, 2.0 * kk if fe > 0 else 0.0, 0.0, ra, rb, ve, dve, ct
+    if fd < -lim:
+        return fe - lim, fe, 0.0 if fe > 0 else 2.0 * kk, 0.0, ra, rb, ve, dve, ct
+    return fe + fd, fe, kk, c, ra, rb, ve, dve, ct
+
+
+@njit(cache=True, inline="always", error_model="numpy")
 def element_force(code, ef, k, ta, tb, wa, wb):
     """Force law of massless element k.
 
@@ -255,42 +310,10 @@ def element_force(code, ef, k, ta, tb, wa, wb):
         return (fe + c * v + tfr * th_, fe, kk, c + tfr * (1.0 - th_ * th_) / vs, 1.0, 1.0,
                 0.5 * kk * d * d, 0.0, 1)
     if code == 3:  # gear mesh with backlash
-        k0 = ef[k, 0]
-        eps = ef[k, 1]
         arg = ef[k, 2] * ta + ef[k, 3]
-        half = 0.5 * ef[k, 4]
-        c = ef[k, 5]
-        ra = ef[k, 6]
-        rb = ef[k, 7]
-        if eps != 0.0:
-            kk = k0 * (1.0 + eps * math.cos(arg))
-            dk = -k0 * eps * ef[k, 2] * math.sin(arg)
-        else:
-            kk = k0
-            dk = 0.0
-        d = ra * ta - rb * tb
-        v = ra * wa - rb * wb
-        if half == 0.0:  # both flanks in contact: linear
-            ct = 1 if d > 0.0 else (-1 if d < 0.0 else 0)
-            return kk * d + c * v, kk * d, kk, c, ra, rb, 0.5 * kk * d * d, 0.5 * dk * d * d, ct
-        if d > half:
-            p = d - half
-            ct = 1
-        elif d < -half:
-            p = d + half
-            ct = -1
-        else:
-            return 0.0, 0.0, 0.0, 0.0, ra, rb, 0.0, 0.0, 0
-        fe = kk * p
-        fd = c * v
-        lim = abs(fe)
-        ve = 0.5 * kk * p * p
-        dve = 0.5 * dk * p * p
-        if fd > lim:  # damping limited to |F_elastic|: never tensile, continuous at impact
-            return fe + lim, fe, 2.0 * kk if fe > 0 else 0.0, 0.0, ra, rb, ve, dve, ct
-        if fd < -lim:
-            return fe - lim, fe, 0.0 if fe > 0 else 2.0 * kk, 0.0, ra, rb, ve, dve, ct
-        return fe + fd, fe, kk, c, ra, rb, ve, dve, ct
+        if ef[k, 1] != 0.0:
+            return gear_force(ef, k, ta, tb, wa, wb, arg, math.sin(arg), math.cos(arg))
+        return gear_force(ef, k, ta, tb, wa, wb, arg, 0.0, 1.0)
     # Cardan joint followed by a torsional flexibility
     ca = math.cos(ef[k, 0])
     kk = ef[k, 1]
@@ -1105,6 +1128,10 @@ def _newton_pair_block(c, n, nk, rem0, every, h, state, out, model, ns):
     hh = 0.5 * h
     scale = lel[e, L_SCALE]
     backlash = lel[e, L_GEAR] == 2.0
+    mesh = code == EL_GEAR_CODE and ef[e, 1] != 0.0  # a mesh with stiffness variation
+    x0 = 0.0
+    s0 = 0.0
+    c0 = 1.0
     ina = bf[ia, B_INERTIA]
     inb = bf[ib, B_INERTIA]
     eza = bf[ia, B_ETAZ]
@@ -1153,6 +1180,10 @@ def _newton_pair_block(c, n, nk, rem0, every, h, state, out, model, ns):
         efb = etb[ib, k]
         wa1 = wa + h * aca
         wb1 = wbb + h * acb
+        if mesh:  # the mesh angle's sin and cos at the predictor, once per step
+            x0 = ef[e, 2] * (tha + hh * (wa + wa1)) + ef[e, 3]
+            s0 = math.sin(x0)
+            c0 = math.cos(x0)
         it = 0
         err_prev = np.inf
         while True:
@@ -1162,8 +1193,12 @@ def _newton_pair_block(c, n, nk, rem0, every, h, state, out, model, ns):
                                              harm, btq)
             r1b, drb, mtb, a_b = _body_terms(ib, thb, thb1, wb1, h, zwo, bf, bi, tf, ti, tqs,
                                              harm, btq)
-            f, fe, fd, fv, ga, gb, ve, dve, ctn = element_force(code, ef, e, tha1, thb1, wa1,
-                                                                wb1)
+            if mesh:
+                f, fe, fd, fv, ga, gb, ve, dve, ctn = gear_force(ef, e, tha1, thb1, wa1, wb1,
+                                                                 x0, s0, c0)
+            else:
+                f, fe, fd, fv, ga, gb, ve, dve, ctn = element_force(code, ef, e, tha1, thb1,
+                                                                    wa1, wb1)
             it += 1
             kk = fd * hh + fv
             r1a -= ga * f
