@@ -134,6 +134,8 @@ def run(quick: bool = False) -> list[dict]:
             ns_per_step=round(cpu / r.steps.n_steps * 1e9, 1),
             time_step=r.steps.time_step)
 
+    if quick:  # a cold compile takes about a minute: not in a smoke run
+        return rows
     with tempfile.TemporaryDirectory() as tmp:
         cold = _compile_seconds(tmp)
         warm = _compile_seconds(tmp)
