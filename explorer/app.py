@@ -109,6 +109,26 @@ def run_in_pages(server: viser.ViserServer, source: str) -> bool:
         return False
 
 
+def big_arrays_from_fresh_pages(threshold: int = 1 << 20) -> bool:
+    """Make glibc's malloc take every block of `threshold` bytes or more from fresh,
+    zero-filled pages of the OS (``mallopt(M_MMAP_THRESHOLD)``), for the whole process.
+
+    glibc raises that threshold by itself after large blocks are freed (up to 32 MB), and
+    then serves the next ``solver.Run``'s output arrays (tens of MB of ``np.zeros``) from
+    its heap, which ``calloc`` must clear first: 10-60 ms inside the Run constructor, with
+    the GIL held, on the path from a slider change to its first plot (measured in the
+    latency benchmark; 2-4 ms with fresh pages, which the OS zero-fills only where the run
+    writes). Returns False where it does not apply (not glibc).
+    """
+    try:
+        import ctypes
+
+        libc = ctypes.CDLL("libc.so.6")
+        return bool(libc.mallopt(-3, int(threshold)))  # M_MMAP_THRESHOLD
+    except (OSError, AttributeError):
+        return False
+
+
 def without_backlash(driveline: Any) -> Any:
     """The same driveline with every gear backlash set to 0."""
     changes = {f"{g.name}.backlash": 0.0 for g in driveline.gears}
@@ -141,6 +161,7 @@ class Explorer:
                  presets: dict[str, Path] | None = None, options: Options | None = None) -> None:
         self.server = server
         self.options = options or Options()
+        big_arrays_from_fresh_pages()
         self.presets = dict(presets or preset_files())
         preset = Path(preset)
         if preset.stem not in self.presets or self.presets[preset.stem] != preset:

@@ -515,3 +515,13 @@ def test_app_partial_results_do_not_hold_up_the_solver(app, monkeypatch):
     assert worker_done < 0.5, worker_done
     assert app.view.shown.complete and app.view.shown.driveline.simulation.duration == 0.05
     assert app.progress.value == 100.0 and "done after" in app.status.content
+
+
+def test_big_arrays_from_fresh_pages_on_glibc():
+    import platform
+
+    from explorer.app import big_arrays_from_fresh_pages
+
+    ok = big_arrays_from_fresh_pages()
+    if platform.libc_ver()[0] == "glibc":
+        assert ok, "mallopt(M_MMAP_THRESHOLD) is accepted by glibc"
