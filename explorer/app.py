@@ -10,10 +10,11 @@ Threads:
   ``Driveline.with_changes`` (cheap) and post a job to the worker; they never simulate.
   ``_edit_lock`` serialises edit + post so the latest posted job holds every change.
 * the :class:`~explorer.worker.SolverWorker` thread runs the newest job in chunks (the
-  kernel releases the GIL) and draws the complete result (torque plot first); it hands
-  partial results to
-* the ``plots`` thread, which draws them while the solver goes on (the first one of a
-  change: the torque plot alone, the other plots :data:`REST_DELAY` later), and
+  kernel releases the GIL), draws the first plot of a change (the torque plot alone,
+  right after the first chunk) and the complete result (torque plot first); it hands the
+  other partial results to
+* the ``plots`` thread, which draws them while the solver goes on (the acceleration and
+  spectrum of a change :data:`REST_DELAY` after its torque plot), and
 * the ``after-run`` thread, which gives a complete result to the 3D scene once it has
   stayed the newest for :data:`SCENE_DELAY` (the scene update is slow; not while sliders
   move).
@@ -368,8 +369,13 @@ class Explorer:
 
     # -- Sink: called from the worker thread --------------------------------------------------
     def partial(self, generation: int, run: RunSpec, result: Any, fraction: float) -> None:
-        # the worker thread: hand over and go on computing (the newest partial wins)
-        self._plots.submit((generation, run, result, fraction, "auto"))
+        item = (generation, run, result, fraction, "auto")
+        if run.tag == "current" and generation != self.view.shown.generation:
+            # the first plot of a change: drawn here at once (the torque plot alone, a few
+            # ms), not after a wake-up of the plots thread on a busy machine
+            self._show_partial(item)
+        else:  # hand over and go on computing (the newest partial wins)
+            self._plots.submit(item)
 
     def _show_partial(self, item: tuple[int, RunSpec, Any, float, str]) -> None:
         """Draw a partial result (thread ``plots``): the first one of a change draws the

@@ -499,19 +499,22 @@ def test_app_partial_results_do_not_hold_up_the_solver(app, monkeypatch):
     slept = []
 
     def slow_update(*args, **kwargs):
-        if kwargs.get("complete") is False:
+        # the first plot of a change is drawn at once by the worker; the later ones are slow
+        if kwargs.get("complete") is False and kwargs["generation"] == app.view.shown.generation:
             slept.append(kwargs["result"].t[-1])
             time.sleep(0.5)
         return update(*args, **kwargs)
 
     monkeypatch.setattr(app.view, "update", slow_update)
     monkeypatch.setattr(app.worker.chunking, "largest", 0.005)  # 10 chunks
+    monkeypatch.setattr(app.worker.chunking, "second_publish", 0.0)  # a second partial
+    monkeypatch.setattr(app.worker.chunking, "final_soon", 0.0)
     started = time.perf_counter()
     assert app.set_parameter("simulation.duration", 0.05)
     assert app.worker.wait_idle(60)
     worker_done = time.perf_counter() - started
     assert app.wait_idle(60)
-    assert slept, "a partial result was drawn"
+    assert slept, "a later partial result was drawn (on the plots thread)"
     assert worker_done < 0.5, worker_done
     assert app.view.shown.complete and app.view.shown.driveline.simulation.duration == 0.05
     assert app.progress.value == 100.0 and "done after" in app.status.content
