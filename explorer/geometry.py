@@ -403,6 +403,10 @@ class _Placer:
                     return False
         return True
 
+    def bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """Box around everything placed so far."""
+        return self._lo.min(axis=0), self._hi.max(axis=0)
+
     def add(self, boxes: list[Box]) -> None:
         self.boxes.extend(boxes)
         self._lo = np.vstack([self._lo] + [b.lo[None] for b in boxes])
@@ -677,16 +681,24 @@ def _layout(d: Any) -> Layout:
 
         if radial(length):
             return
-        # stretched: radially further and further away until free (geometric steps)
+        # stretched: radially further and further away until free (geometric steps). Once
+        # the child is beyond everything placed so far a longer reach cannot clear the way
+        # (what blocks it is then near the parent), so the steps stop there: before, they
+        # went on to 1.5**60 (~1e10 m), where a body's position no longer resolves its own
+        # radius in float64 and the drawing is useless anyway.
         step = max(2 * rc, 0.1)
-        for k in range(60):
-            if radial(length + step * 1.5**k):
+        lo, hi = placer.bounds()
+        beyond = float(np.linalg.norm(hi - lo)) + 4.0 * rc
+        steps = [step * 1.5**k for k in range(60)]
+        steps = steps[:next((i + 1 for i, s in enumerate(steps) if s > beyond), len(steps))]
+        for s_ in steps:
+            if radial(length + s_):
                 return
-        for k in range(40):  # slanted from a face, further and further out
+        for s_ in steps:  # slanted from a face, further and further out
             for dirn in (1, -1):
                 for deg in _SIDE_DIRECTIONS:
                     a = p0 + (dirn * wp / 2, 0.0, 0.0)
-                    reach = (length + step) * 1.5**k
+                    reach = length + s_
                     b = a + (dirn * reach, 0.0, 0.0) + reach * _unit(deg)
                     c = b + (dirn * wc / 2, 0.0, 0.0)
                     eb = edge_boxes(e, a, b, r_e)
@@ -696,12 +708,13 @@ def _layout(d: Any) -> Layout:
                         placer.add(eb)
                         _record_edge(e, parent, a, b, r_e, True)
                         return
-        # nothing free (a body hemmed in on every side): far out sideways; the overlap
-        # this leaves is reported by overlapping_pairs
+        # nothing free (a body hemmed in on every side): sideways, just beyond everything
+        # placed so far; the overlap this leaves near the parent is reported by
+        # overlapping_pairs
         crowded.extend([child, e.name])
         u = _unit(_SIDE_DIRECTIONS[0])
         a = p0 + rp_ * u
-        b = a + (length + step * 1.5**60) * u
+        b = a + (length + steps[-1]) * u
         place_body(child, b + rc * u, sign[parent])
         placer.add(edge_boxes(e, a, b, r_e))
         _record_edge(e, parent, a, b, r_e, True)

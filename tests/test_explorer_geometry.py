@@ -74,7 +74,24 @@ def check_layout(d: Driveline, *, allow_stretched: bool = False,
             on_face = dx == pytest.approx(bg.width / 2, rel=1e-9) and lateral < 1e-12
             on_rim = dx < 1e-12 and lateral == pytest.approx(bg.radius, rel=1e-9)  # branch
             assert on_face or on_rim, (s.name, body)
+    assert_compact(d, lay)
     return lay
+
+
+def assert_compact(d: Driveline, lay: G.Layout) -> None:
+    """The drawing is not spread out: its largest side is at most 3x the sum of the sizes
+    of what is drawn. Connected pieces at their real sizes stay within 1x (each adds at most
+    its own size); a stretched or crowded edge reaches just past everything placed so far.
+    Measured: at most 0.97x over 2100 random trees (stretched and crowded ones included);
+    the crowded fallback used to put a body ~1e10 m away, where float64 no longer resolves
+    its radius (shaft ends off its rim)."""
+    scale = sum(s.length for s in d.shafts)
+    scale += sum(2 * b.radius + b.width for b in lay.bodies.values())
+    scale += sum(g.centre_distance for g in lay.gears.values())
+    scale += sum(float(np.linalg.norm(np.subtract(c.end, c.start)))
+                 for c in lay.connectors.values())
+    lo, hi = lay.bounds()
+    assert float(np.max(hi - lo)) <= 3.0 * scale, (hi - lo, scale)
 
 
 @pytest.mark.parametrize("path", ASSETS, ids=lambda p: p.stem)
@@ -165,6 +182,30 @@ def test_loop_is_drawn_once():
     assert sorted(lay.element_names()) == sorted(["a", "b", "c", "s1", "s2", "k"])
 
 
+def test_crowded_body_is_drawn_just_beyond_the_rest():
+    """b1 hangs below a small drum between two big neighbours (b4 above, b10 beside): no free
+    place for b5 on it. The fallback puts b5 just beyond everything drawn (found by
+    hypothesis: it used to be ~1e10 m away, its connector end no longer on its rim)."""
+    d = Driveline("crowded", bodies=(Body("b0", 1.5439, radius=0.03), Body("b1", 1.0),
+                                     Body("b4", 3.1623), Body("b5", 1.0),
+                                     Body("b10", 0.0915, radius=0.5974)),
+                  springs=(Spring("e5", "b5", "b1", 1e4), Spring("e10", "b10", "b0", 1e4)),
+                  couplings=(Coupling("e4", "b0", "b4", 1e4),),
+                  joints=(Joint("e1", "b1", "b0", 0.1, 1e4),))
+    lay = check_layout(d, allow_crowded=True)
+    assert lay.crowded == ("b5", "e5")
+    # e5 leaves b1's rim and ends on b5's rim (the body's centre one radius further out)
+    c = lay.connectors["e5"]
+    b1, b5 = lay.bodies["b1"], lay.bodies["b5"]
+    end_b1, end_b5 = (c.end, c.start) if c.from_ == "b5" else (c.start, c.end)
+    assert np.linalg.norm(np.subtract(end_b1, b1.position)) == pytest.approx(b1.radius,
+                                                                             rel=1e-9)
+    assert np.linalg.norm(np.subtract(end_b5, b5.position)) == pytest.approx(b5.radius,
+                                                                             rel=1e-9)
+    # b5 itself is clear of everything (only e5 crosses its neighbours near b1)
+    assert not [p for p in G.overlapping_pairs(lay) if "b5" in p]
+
+
 # --------------------------------------------------------------------------------------
 # random branched trees
 
@@ -227,6 +268,7 @@ def test_any_tree_is_drawn_once_with_exact_meshes(d):
     lay = G.layout(d)
     assert sorted(lay.element_names()) == sorted(
         [b.name for b in d.bodies] + [e.name for e in d.edges()])
+    assert_compact(d, lay)
     for g in d.gears:
         gg = lay.gears[g.name]
         assert gg.centre_distance == pytest.approx(
