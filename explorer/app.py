@@ -186,7 +186,7 @@ class Explorer:
 
         self._configure(server)
         self._build_gui(server.gui)
-        self.scene = DrivelineScene(server.scene, server)
+        self.scene = DrivelineScene(server.scene, server, envmap=self.options.envmap)
         self.playback = attach_playback(self)  # 3D animation controls (issue 6)
         self._plots = LatestOnly(self._show_partial, name="plots")
         """Draws partial results, so the solver thread goes on computing meanwhile."""

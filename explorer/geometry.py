@@ -17,7 +17,9 @@ engine torque, else the first body):
   bounding boxes; elements that meet at a body are allowed to touch there).
 
 Body size: ``Body.radius`` if given, else a steel disc of width 0.25 r with the body's
-inertia, I = 1/2 rho pi r^4 w. Gear bodies are drawn as their toothed wheels.
+inertia, I = 1/2 rho pi r^4 w; the vehicle (a body named ``*vehicle*``, its inertia the
+reflected vehicle mass) at most 1.6 x the largest other body. Gear bodies are drawn as
+their toothed wheels.
 """
 
 from __future__ import annotations
@@ -35,6 +37,9 @@ DISC_ASPECT = 0.25
 """Width / radius of a body drawn from its inertia alone."""
 MIN_RADIUS = 0.02
 MAX_RADIUS = 1.2
+VEHICLE_SCALE = 1.6
+"""A vehicle body (named ``*vehicle*``) is drawn at most this times the radius of the
+largest other body (unless the file gives its ``radius``)."""
 DEFAULT_PINION_TEETH = 13
 """Teeth drawn on a wheel whose tooth count the file does not give."""
 
@@ -275,6 +280,19 @@ class Layout:
         g = self.gears[name]
         return _vec(np.asarray(g.pitch_point) + (0.0, 0.0, 0.01))
 
+    def label(self, name: str) -> tuple[Vec, str]:
+        """(position, text anchor) of the label of element `name`: bodies above them,
+        shafts and connectors below (a row of bodies and the shafts between them do not
+        write over each other), gear meshes beside their pitch point."""
+        if name in self.shafts or name in self.connectors:
+            e = self.shafts.get(name) or self.connectors[name]
+            return _vec((np.asarray(e.start) + e.end) / 2 - (0.0, 0.0, e.radius + 0.01)), \
+                "top-center"
+        if name in self.gears:
+            return _vec(np.asarray(self.gears[name].pitch_point) + (0.0, 0.0, 0.005)), \
+                "center-left"
+        return self.anchor(name), "bottom-center"
+
 
 def _vec(a: Iterable[float]) -> Vec:
     x, y, z = (float(v) for v in a)
@@ -507,6 +525,14 @@ def _layout(d: Any) -> Layout:
         if kind == "disc":
             w = DISC_ASPECT * r
         size[b.name] = (kind, r, w)
+    # the vehicle's reflected inertia would make a steel disc dwarfing the driveline: drawn
+    # at most VEHICLE_SCALE x the largest other body (unless the file gives its radius)
+    others = [r for n, (k, r, _) in size.items() if k != "vehicle"]
+    for b in d.bodies:
+        kind, r, w = size[b.name]
+        if kind == "vehicle" and not b.radius and others:
+            r = min(r, VEHICLE_SCALE * max(others))
+            size[b.name] = (kind, r, 0.5 * r)
 
     def wheel_offsets(body: str) -> dict[str, float]:
         """x offset of each wheel plane from the body centre (wheels side by side)."""

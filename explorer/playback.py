@@ -36,6 +36,10 @@ MODE_AMPLITUDE = 0.35
 MODE_RATE = 1.0
 """Cycles per wall second of an animated mode shape."""
 CURSOR_NAME = "playback-cursor"
+FPS = 30.0
+"""Scene updates per second while playing (each is one message batch in ``atomic()``)."""
+CURSOR_HZ = 1.0
+"""Plot cursor (and time slider) updates per second while playing."""
 
 
 # --------------------------------------------------------------------------------------
@@ -294,12 +298,16 @@ class Playback:
             render lock), so a cursor move never puts back an older figure.
         select: ``select(element_name)`` called when an element is clicked in 3D.
         fps: animation frame rate (<= 60).
-        plot_hz: cursor update rate while playing (<= 5).
+        plot_hz: cursor update rate while playing (<= 5). Each update re-sends the whole
+            plotly figure of every time plot (viser has no partial update) and the page
+            parses and redraws it: about 40 ms of the page's main thread per plot in
+            headless Chromium here, so the default is 1 Hz (the cursor steps about 6 px a
+            second at the default slow motion on the car's 4.2 s run).
     """
 
     def __init__(self, gui: Any, scene: Any, *, time_plots: Sequence[Any] = (),
                  plot_lock: Any = None, select: Callable[[str], None] | None = None,
-                 fps: float = 30.0, plot_hz: float = 4.0) -> None:
+                 fps: float = FPS, plot_hz: float = CURSOR_HZ) -> None:
         self.scene = scene
         self.time_plots = list(time_plots)
         self.plot_lock = plot_lock or threading.RLock()

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import math
 import threading
+import time
 from typing import Any, Callable
 
 import numpy as np
@@ -32,7 +33,15 @@ from . import geometry
 from .playback import colormap
 
 SEGMENTS = 12
-"""Segments per shaft (its twist is drawn as a staircase of this many pieces)."""
+"""Most segments per shaft (its twist is drawn as a staircase of pieces)."""
+MIN_SEGMENTS = 4
+SEGMENT_ASPECT = 1.2
+"""A shaft gets one segment per SEGMENT_ASPECT diameters of length (MIN_SEGMENTS to
+SEGMENTS): a short stubby journal hardly twists visibly, a long propeller shaft does."""
+SHAFT_SIDES = 8
+"""Sides of a shaft segment (an open tube: its ends are hidden in the next segment)."""
+DRUM_SIDES = 16
+"""Sides of a drawn disc or drum (and 8 for crank pins, 12 for connectors)."""
 COLOR_EVERY = 3
 """Shaft colours are re-sent every this many frames."""
 KIND_COLORS = {
@@ -44,6 +53,13 @@ CONNECTOR_COLORS = {"coupling": (60, 150, 80), "spring": (40, 40, 40), "joint": 
 MARK_COLOR = (30, 30, 30)
 CONTACT_COLORS = {1: (40, 170, 60), -1: (240, 140, 20), 0: (220, 30, 30)}
 SELECT_COLOR = (255, 40, 200)
+PIN_COLOR = (200, 60, 50)
+GROUND = "lines"
+"""The floor: "lines" (line segments), "grid" (viser's grid shader) or "" (none)."""
+GROUND_CELL, GROUND_MAJOR, GROUND_MARGIN = 0.1, 0.5, 0.2
+GROUND_COLOR, GROUND_MAJOR_COLOR = (215, 215, 215), (165, 165, 165)
+FILL_SKY, FILL_GROUND, FILL_INTENSITY = (235, 240, 255), (120, 112, 100), 2.0
+"""Hemisphere fill light (in place of the environment map's image-based lighting)."""
 
 
 # --------------------------------------------------------------------------------------
@@ -70,6 +86,53 @@ def cylinder(radius: float, width: float, n: int = 32, x0: float | None = None
     return v.astype(np.float32), np.array(f, dtype=np.uint32)
 
 
+def linear_rgb(rgb: Any) -> np.ndarray:
+    """sRGB colours (uint8, (..., 3)) as the linear values a batched mesh wants.
+
+    viser gives per-instance colours to three.js as linear RGB (``Color.setRGB``), while
+    a plain mesh's colour is taken as sRGB; without this a batched drum is drawn much
+    paler than the same colour on a plain mesh."""
+    c = np.asarray(rgb, float) / 255.0
+    lin = np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4)
+    return np.round(255.0 * lin).astype(np.uint8)
+
+
+def tube(n: int = SHAFT_SIDES) -> tuple[np.ndarray, np.ndarray]:
+    """An open unit tube along x from 0 to 1, radius 1, n sides (no caps): one shaft
+    segment, scaled per instance. Smooth normals (each vertex on its ring)."""
+    a = np.linspace(0.0, 2 * np.pi, n, endpoint=False)
+    ring = np.stack([np.zeros(n), np.cos(a), np.sin(a)], axis=1)
+    v = np.concatenate([ring, ring + (1.0, 0.0, 0.0)])
+    i = np.arange(n)
+    j = (i + 1) % n
+    f = np.concatenate([np.stack([i, j, n + j], 1), np.stack([i, n + j, n + i], 1)])
+    return v.astype(np.float32), f.astype(np.uint32)
+
+
+def stripe() -> tuple[np.ndarray, np.ndarray]:
+    """The twist mark on a unit shaft segment (x 0..1, radius 1): a flat strip along its
+    top, just above the surface (2 triangles)."""
+    y, z = 0.25, 1.04
+    v = np.array([(0, -y, z), (1, -y, z), (1, y, z), (0, y, z)], dtype=np.float32)
+    return v, np.array([(0, 1, 2), (0, 2, 3)], dtype=np.uint32)
+
+
+def mark() -> tuple[np.ndarray, np.ndarray]:
+    """The rotation mark of a unit drum (x -0.5..0.5, radius 1): a dark bar from the
+    axis to the rim on both faces, a flat quad just proud of each (4 triangles)."""
+    y0, y1, z0, z1, x = -0.09, 0.09, -0.05, 0.97, 0.52
+    v = np.array([(x, y0, z0), (x, y1, z0), (x, y1, z1), (x, y0, z1),
+                  (-x, y0, z0), (-x, y1, z0), (-x, y1, z1), (-x, y0, z1)], dtype=np.float32)
+    f = np.array([(0, 1, 2), (0, 2, 3), (4, 6, 5), (4, 7, 6)], dtype=np.uint32)
+    return v, f
+
+
+def shaft_segments(shaft: geometry.ShaftGeom) -> int:
+    """Segments drawn for a shaft (see SEGMENT_ASPECT)."""
+    n = shaft.drawn_length / (SEGMENT_ASPECT * 2.0 * shaft.radius)
+    return int(min(max(round(n), MIN_SEGMENTS), SEGMENTS))
+
+
 def box(lo: tuple[float, float, float], hi: tuple[float, float, float]
         ) -> tuple[np.ndarray, np.ndarray]:
     x0, y0, z0 = lo
@@ -91,10 +154,10 @@ def merge(*parts: tuple[np.ndarray, np.ndarray]) -> tuple[np.ndarray, np.ndarray
     return np.concatenate(vs).astype(np.float32), np.concatenate(fs).astype(np.uint32)
 
 
-def gear_outline(wheel: geometry.WheelGeom, clearance: float = 0.0, per_tooth: int = 6
-                 ) -> np.ndarray:
+def gear_outline(wheel: geometry.WheelGeom, clearance: float = 0.0) -> np.ndarray:
     """(y, z) outline of a toothed wheel: trapezoidal teeth (20 deg flanks), a tooth
-    centred at ``wheel.phase``, each tooth thinned by clearance / 2 at the pitch circle."""
+    centred at ``wheel.phase``, each tooth thinned by clearance / 2 at the pitch circle.
+    Four points a tooth (the root between two teeth is a straight chord)."""
     z, rp, ra, rf = wheel.teeth, wheel.pitch_radius, wheel.tip_radius, wheel.root_radius
     pitch = 2 * math.pi / z
     t_pitch = max(math.pi * rp / z - clearance / 2, 0.15 * math.pi * rp / z)  # arc at rp
@@ -103,13 +166,11 @@ def gear_outline(wheel: geometry.WheelGeom, clearance: float = 0.0, per_tooth: i
     def half(r: float) -> float:  # half angular thickness at radius r
         return max((t_pitch / 2 - (r - rp) * tan) / r, 0.02 * pitch)
 
+    hr, ha = min(half(rf), 0.45 * pitch), half(ra)
     pts = []
     for k in range(z):
         c = wheel.phase + k * pitch
-        hr, ha = min(half(rf), 0.45 * pitch), half(ra)
-        prof = [(rf, c - 0.5 * pitch + 1e-9), (rf, c - hr), (ra, c - ha), (ra, c + ha),
-                (rf, c + hr)]
-        for r, ang in prof:
+        for r, ang in ((rf, c - hr), (ra, c - ha), (ra, c + ha), (rf, c + hr)):
             pts.append((r * math.cos(ang), r * math.sin(ang)))
     return np.array(pts)
 
@@ -167,6 +228,112 @@ def q_from_x(direction: np.ndarray) -> np.ndarray:
 
 
 # --------------------------------------------------------------------------------------
+# camera framing (pure)
+
+VIEW_FOV = math.radians(40.0)
+"""Vertical field of view of the 3D view (viser's default 75 deg distorts a long driveline)."""
+FRAME_GRACE = 1.5
+"""Seconds after a framing during which a tab's camera reports are not taken as a user
+move (see DrivelineScene._on_camera)."""
+FRAME_FILL = 0.9
+"""Fraction of the canvas half-width / half-height the framed driveline may fill."""
+
+
+def view_angles(aspect: float) -> tuple[float, float]:
+    """(azimuth, elevation) [rad] of the camera seen from the driveline: from the front
+    (-y), the driven end (-x) and above. The driveline runs along +x; the narrower the
+    canvas, the more it is seen along its length and from above, so that it runs up the
+    screen diagonally and fills a tall canvas instead of a thin band across it."""
+    a = min(max((aspect - 0.45) / (2.0 - 0.45), 0.0), 1.0)  # 0: tall canvas, 1: wide
+    azimuth = math.radians(-162.0 + 47.0 * a)
+    elevation = math.radians(40.0 - 16.0 * a)
+    return azimuth, elevation
+
+
+def frame_points(lay: geometry.Layout) -> np.ndarray:
+    """Points that must be in view: the corners of every element's box and every label
+    anchor (with a little room above it for the text)."""
+    pts = []
+    for b in lay.boxes():
+        lo, hi = b.lo, b.hi
+        for ix in (0, 1):
+            for iy in (0, 1):
+                for iz in (0, 1):
+                    pts.append((lo[0] if ix == 0 else hi[0], lo[1] if iy == 0 else hi[1],
+                                lo[2] if iz == 0 else hi[2]))
+    for name in lay.element_names():
+        position, anchor = lay.label(name)
+        room = 0.03 if anchor.startswith("bottom") else -0.03  # the text above / below
+        pts.append(np.asarray(position) + (0.0, 0.0, room))
+    return np.asarray(pts, float)
+
+
+def camera_view(points: np.ndarray, aspect: float, fov: float = VIEW_FOV,
+                azimuth: float | None = None, elevation: float | None = None,
+                fill: float = FRAME_FILL) -> tuple[np.ndarray, np.ndarray]:
+    """(camera position, look-at point) that shows every point in a perspective view of
+    vertical field of view `fov` on a canvas of width / height `aspect`, from the
+    direction (`azimuth`, `elevation`) (default: :func:`view_angles`), as close as
+    possible: the points fill `fill` of the half-width or the half-height, centred.
+
+    Solved exactly: with the camera at distance D behind the look-at point and shifted
+    by s sideways, a point at (x, y, depth z) in the camera frame is inside when
+    |x - s_x| <= (D + z) tan_h and |y - s_y| <= (D + z) tan_v; the least D over s is
+    a convex 1-D problem per screen axis.
+    """
+    pts = np.asarray(points, float)
+    if azimuth is None or elevation is None:
+        azimuth, elevation = view_angles(aspect)
+    back = np.array([math.cos(elevation) * math.cos(azimuth),
+                     math.cos(elevation) * math.sin(azimuth), math.sin(elevation)])
+    forward = -back
+    right = np.cross(forward, (0.0, 0.0, 1.0))
+    right /= np.linalg.norm(right)
+    up = np.cross(right, forward)
+    centre = (pts.min(axis=0) + pts.max(axis=0)) / 2
+    rel = pts - centre
+    x, y, z = rel @ right, rel @ up, rel @ forward
+    tan_v = math.tan(fov / 2) * fill
+    tan_h = tan_v * aspect
+
+    def need(coord: np.ndarray, tan: float, shift: float) -> float:
+        return float(np.max(np.abs(coord - shift) / tan - z))
+
+    def best_shift(coord: np.ndarray, tan: float) -> float:
+        lo, hi = float(coord.min()), float(coord.max())
+        for _ in range(80):  # ternary search: need() is convex in the shift
+            m1, m2 = lo + (hi - lo) / 3, hi - (hi - lo) / 3
+            if need(coord, tan, m1) <= need(coord, tan, m2):
+                hi = m2
+            else:
+                lo = m1
+        return (lo + hi) / 2
+
+    sx, sy = best_shift(x, tan_h), best_shift(y, tan_v)
+    dist = max(need(x, tan_h, sx), need(y, tan_v, sy), 1e-3)
+    dist = max(dist, float(np.max(-z)) + 0.05)  # the camera stays outside the points
+
+    depth = dist + z
+
+    def centred(coord: np.ndarray) -> float:
+        # the shift that puts the points' screen extremes symmetric about the centre
+        # (the sum of the extremes decreases monotonically with the shift: bisection)
+        lo, hi = float(coord.min()), float(coord.max())
+        for _ in range(60):
+            mid = (lo + hi) / 2
+            ndc = (coord - mid) / depth
+            if ndc.max() + ndc.min() > 0:
+                lo = mid
+            else:
+                hi = mid
+        return (lo + hi) / 2
+
+    sx, sy = centred(x), centred(y)
+    look_at = centre + sx * right + sy * up
+    return look_at - dist * forward, look_at
+
+
+# --------------------------------------------------------------------------------------
 # the scene
 
 
@@ -177,9 +344,13 @@ class DrivelineScene:
         scene: ``server.scene``.
         server: the ``viser.ViserServer`` (for ``atomic()`` and the camera; default: the
             scene's owner).
+        envmap: light the scene with viser's environment map (image-based lighting; slow
+            in software WebGL) instead of a hemisphere light. Off by default: the scene
+            turns the environment map off.
     """
 
-    def __init__(self, scene: viser.SceneApi, server: Any = None) -> None:
+    def __init__(self, scene: viser.SceneApi, server: Any = None, *, envmap: bool = False
+                 ) -> None:
         self._scene = scene
         self._server = server if server is not None else getattr(scene, "_owner", None)
         self.driveline: Any = None
@@ -191,6 +362,14 @@ class DrivelineScene:
         """Called by :meth:`show` with the new driveline."""
         self._lock = threading.RLock()
         self._bodies: dict[str, Any] = {}
+        """Gear body name -> its node (round bodies are instances of batched meshes)."""
+        self._round: list[str] = []
+        self._geared: list[str] = []
+        self._cranks: list[str] = []
+        self._drums: Any = None
+        self._marks: Any = None
+        self._pins: Any = None
+        self._drawn_marks: np.ndarray | None = None
         self._body_index: dict[str, int] = {}
         self._wheel_nodes: dict[str, list[Any]] = {}
         self._labels: list[Any] = []
@@ -204,21 +383,48 @@ class DrivelineScene:
         self._clearance_amp = 1.0
         self._labels_visible = True
         self._selection: Any = None
+        self._aspect = 1.0
+        self._framed: dict[int, tuple[np.ndarray, np.ndarray, float, float]] = {}
+        """Client id -> (position, look-at, aspect, time) of the framing it was given, while
+        the user has not moved the camera."""
+        self.camera: tuple[tuple[float, ...], tuple[float, ...]] | None = None
+        """(position, look_at) of the initial camera."""
         scene.set_up_direction("+z")
-        # no shadow maps: with software WebGL a shadow pass per light per frame is what
-        # costs the frame rate once things move
-        scene.configure_default_lights(enabled=True, cast_shadow=False)
+        self._light(envmap)
+        if self._server is not None and hasattr(self._server, "on_client_connect"):
+            self._server.on_client_connect(self._on_connect)
+
+    def _light(self, envmap: bool) -> None:
+        """Two directional lights (viser's defaults) without shadow maps, and, unless
+        `envmap`, a hemisphere fill light instead of the environment map.
+
+        Measured in headless Chromium on SwiftShader (software WebGL, 2 cores): image-based
+        lighting from the environment map costs about 0.6 us per covered pixel (a
+        canvas-filling standard-material plane: 94 ms per frame with it, 27 ms without), the
+        hemisphere light nothing measurable; a shadow pass per light per frame is what
+        costs the frame rate once things move.
+        """
+        sc = self._scene
+        sc.configure_default_lights(enabled=True, cast_shadow=False)
+        if not envmap:
+            sc.configure_environment_map(None)
+            sc.add_light_hemisphere("/lights/fill", sky_color=FILL_SKY, ground_color=FILL_GROUND,
+                                    intensity=FILL_INTENSITY, position=(0.0, 0.0, 1.0))
 
     # -- building ------------------------------------------------------------------------
     def show(self, driveline: Any) -> None:
         """Draw `driveline` (replacing the previous one)."""
         lay = geometry.layout(driveline)
         with self._lock:
+            old = self.layout
+            reframe = old is None or sorted(old.element_names()) != sorted(lay.element_names())
             self.driveline, self.layout = driveline, lay
             sc = self._scene
             sc.remove_by_name("/driveline")
             self._bodies.clear()
             self._drawn.clear()
+            self._drums = self._marks = self._pins = None
+            self._drawn_marks = None
             self._wheel_nodes.clear()
             self._labels.clear()
             self._contacts.clear()
@@ -227,73 +433,118 @@ class DrivelineScene:
             self._body_index = {b.name: i for i, b in enumerate(driveline.bodies)}
             lo, hi = lay.bounds()
             sc.add_frame("/driveline", show_axes=False)
-            sc.add_grid("/driveline/ground", width=float(hi[0] - lo[0]) + 0.6,
-                        height=float(hi[1] - lo[1]) + 0.6, cell_size=0.1,
-                        position=(float(lo[0] + hi[0]) / 2, float(lo[1] + hi[1]) / 2,
-                                  float(lo[2]) - 0.05))
-            for b in lay.bodies.values():
-                self._add_body(b)
+            self._add_ground(lo, hi)
+            self._add_bodies(lay)
             self._add_shafts(lay)
             for c in lay.connectors.values():
                 self._add_connector(c)
             for g in lay.gears.values():
                 h = sc.add_icosphere(f"/driveline/contact/{g.name}",
                                      radius=max(0.6 * g.wheel_from.module, 0.004),
-                                     color=CONTACT_COLORS[1], subdivisions=1,
+                                     color=CONTACT_COLORS[1], subdivisions=0,
                                      position=g.pitch_point)
                 self._contacts[g.name] = h
                 self._contact_state[g.name] = 1
             for name in lay.element_names():
+                position, anchor = lay.label(name)
                 self._labels.append(sc.add_label(
-                    f"/driveline/labels/{name}", name, position=lay.anchor(name),
-                    anchor="bottom-center", font_screen_scale=0.7,
-                    visible=self._labels_visible))
-        self._set_camera(lo, hi)
+                    f"/driveline/labels/{name}", name, position=position,
+                    anchor=anchor, font_screen_scale=0.7, visible=self._labels_visible))
+        self._set_camera(reframe)
         if self.on_show is not None:
             self.on_show(driveline)
 
-    def _add_body(self, b: geometry.BodyGeom) -> None:
+    def _add_ground(self, lo: np.ndarray, hi: np.ndarray) -> None:
+        """A floor under the driveline: lines every GROUND_CELL metres.
+
+        Drawn as line segments, not viser's grid: the grid is a shader on a plane that
+        covers most of the canvas seen from above, and every covered pixel costs in
+        software WebGL; lines cost only the pixels they draw."""
+        margin = GROUND_MARGIN
+        x0, x1 = float(lo[0]) - margin, float(hi[0]) + margin
+        y0, y1 = float(lo[1]) - margin, float(hi[1]) + margin
+        z = float(lo[2]) - 0.05
+        if GROUND == "grid":
+            self._scene.add_grid("/driveline/ground", width=x1 - x0, height=y1 - y0,
+                                 cell_size=GROUND_CELL, shadow_opacity=0.0,
+                                 position=((x0 + x1) / 2, (y0 + y1) / 2, z))
+            return
+        if GROUND != "lines":
+            return
+        xs = np.arange(math.floor(x0 / GROUND_CELL), math.ceil(x1 / GROUND_CELL) + 1) * GROUND_CELL
+        ys = np.arange(math.floor(y0 / GROUND_CELL), math.ceil(y1 / GROUND_CELL) + 1) * GROUND_CELL
+        segs = [((x, ys[0], z), (x, ys[-1], z)) for x in xs]
+        segs += [((xs[0], y, z), (xs[-1], y, z)) for y in ys]
+        major = [abs(v / GROUND_MAJOR - round(v / GROUND_MAJOR)) < 1e-6 for v in (*xs, *ys)]
+        colors = np.array([[GROUND_MAJOR_COLOR] * 2 if m else [GROUND_COLOR] * 2 for m in major],
+                          np.uint8)
+        self._scene.add_line_segments("/driveline/ground", np.array(segs, np.float32), colors,
+                                      thickness=1.0, thickness_units="screen")
+
+    def _add_bodies(self, lay: geometry.Layout) -> None:
+        """Round bodies (discs, drums, cranks, the vehicle) as instances of three batched
+        meshes (drums, their rotation marks, crank pins): three draw calls and three
+        arrays per frame however many bodies. Gear bodies are nodes (their toothed
+        wheels differ); their marks are instances of the mark mesh. Fixed bodies are
+        static blocks."""
         sc = self._scene
-        base = f"/driveline/bodies/{b.name}"
-        node = sc.add_frame(base, show_axes=False, position=b.position)
-        self._bodies[b.name] = node
-        meshes = []
-        color = KIND_COLORS.get(b.kind, (150, 150, 150))
-        if b.kind == "gear":
-            self._add_wheels(b)
-            # a dark spoke on the front face shows the rotation
-            r = min(w.root_radius for w in self.layout.wheels(b.name))
-            w0 = self.layout.wheels(b.name)[0]
-            x = w0.centre[0] - b.position[0] + w0.face_width / 2
-            v, f = box((x, -0.12 * r, 0.0), (x + 0.004, 0.12 * r, 0.9 * r))
-            meshes.append(self._mesh(f"{base}/mark", v, f, color=MARK_COLOR))
-        elif b.kind == "fixed":
-            v, f = box((-b.width / 2, -b.radius, -b.radius), (b.width / 2, b.radius, b.radius))
-            meshes.append(self._mesh(f"{base}/block", v, f, color=color))
-        else:
-            v, f = cylinder(b.radius, b.width, 48)
-            meshes.append(self._mesh(f"{base}/drum", v, f, color=color,
-                                             opacity=0.9 if b.kind == "vehicle" else None))
-            # marks: a dark bar across both faces, and (crank) the crank pin
-            t = 0.01 * b.radius + 0.001
-            v, f = merge(box((b.width / 2, -0.08 * b.radius, -0.05 * b.radius),
-                             (b.width / 2 + t, 0.08 * b.radius, 0.97 * b.radius)),
-                         box((-b.width / 2 - t, -0.08 * b.radius, -0.05 * b.radius),
-                             (-b.width / 2, 0.08 * b.radius, 0.97 * b.radius)))
-            if b.kind == "vehicle":
-                v2, f2 = box((-b.width / 2 - t, -0.97 * b.radius, -0.06 * b.radius),
-                             (b.width / 2 + t, 0.97 * b.radius, 0.06 * b.radius))
-                v, f = merge((v, f), (v2, f2))
-            meshes.append(self._mesh(f"{base}/mark", v, f, color=MARK_COLOR))
-            if b.kind == "crank" and b.crank_radius > 0:
-                rr = min(b.crank_radius, 0.85 * b.radius)
-                pin_r = 0.22 * b.radius
-                pv, pf = cylinder(pin_r, b.width * 1.6, 16)
-                pv = pv + np.array([0.0, rr * math.cos(b.crank_phase),
-                                    rr * math.sin(b.crank_phase)], dtype=np.float32)
-                meshes.append(self._mesh(f"{base}/pin", pv, pf, color=(200, 60, 50)))
-        for m in meshes:
-            self._clickable(m, b.name)
+        self._round = [b.name for b in lay.bodies.values()
+                       if b.kind not in ("gear", "fixed")]
+        self._geared = [b.name for b in lay.bodies.values() if b.kind == "gear"]
+        self._cranks = [n for n in self._round
+                        if lay.bodies[n].kind == "crank" and lay.bodies[n].crank_radius > 0]
+        for b in lay.bodies.values():
+            if b.kind == "fixed":
+                v, f = box((-b.width / 2, -b.radius, -b.radius), (b.width / 2, b.radius, b.radius))
+                h = self._mesh(f"/driveline/fixed/{b.name}", v, f, color=KIND_COLORS["fixed"],
+                               position=b.position)
+                self._clickable(h, b.name)
+            elif b.kind == "gear":
+                self._bodies[b.name] = sc.add_frame(f"/driveline/bodies/{b.name}",
+                                                    show_axes=False, position=b.position)
+                self._add_wheels(b)
+        if self._round:
+            bs = [lay.bodies[n] for n in self._round]
+            v, f = cylinder(1.0, 1.0, DRUM_SIDES)
+            self._drums = sc.add_batched_meshes_simple(
+                "/driveline/drums", v, f, batched_wxyzs=np.tile((1.0, 0, 0, 0), (len(bs), 1)),
+                batched_positions=np.array([b.position for b in bs]),
+                batched_scales=np.array([(b.width, b.radius, b.radius) for b in bs]),
+                batched_colors=linear_rgb([KIND_COLORS.get(b.kind, (150, 150, 150))
+                                           for b in bs]),
+                lod="off", cast_shadow=False, receive_shadow=False)
+            self._drums.on_click(self._ray_pick)
+        # marks: round bodies (scaled like their drum), and the first wheel of gear bodies
+        marks = [(lay.bodies[n].position, (lay.bodies[n].width, lay.bodies[n].radius,
+                                           lay.bodies[n].radius)) for n in self._round]
+        for n in self._geared:
+            w = lay.wheels(n)[0]
+            r = min(x.root_radius for x in lay.wheels(n))
+            marks.append((w.centre, (w.face_width, r, r)))
+        if marks:
+            v, f = mark()
+            self._marks = sc.add_batched_meshes_simple(
+                "/driveline/marks", v, f, batched_wxyzs=np.tile((1.0, 0, 0, 0), (len(marks), 1)),
+                batched_positions=np.array([m[0] for m in marks]),
+                batched_scales=np.array([m[1] for m in marks]),
+                batched_colors=linear_rgb(MARK_COLOR),
+                lod="off", cast_shadow=False, receive_shadow=False)
+            self._marks.on_click(self._ray_pick)
+        if self._cranks:
+            bs = [lay.bodies[n] for n in self._cranks]
+            self._pin_centre = np.array([b.position for b in bs])
+            rr = np.array([min(b.crank_radius, 0.85 * b.radius) for b in bs])
+            ph = np.array([b.crank_phase for b in bs])
+            self._pin_offset = np.stack([np.zeros(len(bs)), rr * np.cos(ph), rr * np.sin(ph)], 1)
+            v, f = cylinder(1.0, 1.0, 8)
+            self._pins = sc.add_batched_meshes_simple(
+                "/driveline/pins", v, f, batched_wxyzs=np.tile((1.0, 0, 0, 0), (len(bs), 1)),
+                batched_positions=self._pin_centre + self._pin_offset,
+                batched_scales=np.array([(1.6 * b.width, 0.22 * b.radius, 0.22 * b.radius)
+                                         for b in bs]),
+                batched_colors=linear_rgb(PIN_COLOR), lod="off", cast_shadow=False,
+                receive_shadow=False)
+            self._pins.on_click(self._ray_pick)
 
     def _mesh(self, name: str, v: np.ndarray, f: np.ndarray, **kw: Any) -> Any:
         kw.setdefault("cast_shadow", False)
@@ -338,54 +589,61 @@ class DrivelineScene:
     def _add_shafts(self, lay: geometry.Layout) -> None:
         sc = self._scene
         self._seg.clear()
-        pos, base, scales, radii = [], [], [], []
+        pos, base, scales = [], [], []
         k = 0
         for s in lay.shafts.values():
             a, b = np.asarray(s.start), np.asarray(s.end)
             d = b - a
             q = q_from_x(d)
-            for i in range(SEGMENTS):
-                pos.append(a + d * i / SEGMENTS)
+            n = shaft_segments(s)
+            for i in range(n):
+                pos.append(a + d * i / n)
                 base.append(q)
-                scales.append((s.drawn_length / SEGMENTS, s.radius, s.radius))
-            self._seg[s.name] = slice(k, k + SEGMENTS)
-            k += SEGMENTS
+                scales.append((s.drawn_length / n, s.radius, s.radius))
+            self._seg[s.name] = slice(k, k + n)
+            k += n
         if not pos:
             self._shaft_mesh = self._stripe_mesh = None
             return
         self._seg_base = np.array(base)
         self._seg_pos = np.array(pos)
         self._seg_scale = np.array(scales)
-        v, f = cylinder(1.0, 1.0, 20, x0=0.0)
+        v, f = tube()
         self._shaft_mesh = sc.add_batched_meshes_simple(
             "/driveline/shafts", v, f, batched_wxyzs=self._seg_base,
             batched_positions=self._seg_pos, batched_scales=self._seg_scale,
-            batched_colors=np.tile(np.array(colormap(0.0), np.uint8), (k, 1)), lod="off",
+            batched_colors=np.tile(linear_rgb(colormap(0.0)), (k, 1)), lod="off",
             cast_shadow=False, receive_shadow=False)
-        sv, sf = box((0.0, -0.3, 0.92), (1.0, 0.3, 1.1))
+        sv, sf = stripe()
         self._stripe_mesh = sc.add_batched_meshes_simple(
             "/driveline/shaft_stripes", sv, sf, batched_wxyzs=self._seg_base,
             batched_positions=self._seg_pos, batched_scales=self._seg_scale,
-            batched_colors=MARK_COLOR, lod="off", cast_shadow=False, receive_shadow=False)
+            batched_colors=linear_rgb(MARK_COLOR), lod="off", cast_shadow=False,
+            receive_shadow=False)
         for h in (self._shaft_mesh, self._stripe_mesh):
             h.on_click(self._ray_pick)
+
+    def segments(self, shaft: str) -> int:
+        """Segments drawn for `shaft` (the pose needs its angle at segments + 1 points)."""
+        sl = self._seg[shaft]
+        return sl.stop - sl.start
 
     def _add_connector(self, c: geometry.ConnectorGeom) -> None:
         a, b = np.asarray(c.start), np.asarray(c.end)
         d = b - a
         length = float(np.linalg.norm(d))
         if c.kind == "spring":  # tyre: a dark ring pair
-            v, f = merge(cylinder(c.radius, 0.35 * length, 24, x0=0.0),
-                         cylinder(0.7 * c.radius, length, 24, x0=0.0),
-                         cylinder(c.radius, 0.35 * length, 24, x0=0.65 * length))
+            v, f = merge(cylinder(c.radius, 0.35 * length, 12, x0=0.0),
+                         cylinder(0.7 * c.radius, length, 12, x0=0.0),
+                         cylinder(c.radius, 0.35 * length, 12, x0=0.65 * length))
         elif c.kind == "joint":  # a cross between two forks
             r = c.radius
             v, f = merge(box((0.3 * length, -r, -0.2 * r), (0.7 * length, r, 0.2 * r)),
                          box((0.3 * length, -0.2 * r, -r), (0.7 * length, 0.2 * r, r)),
-                         cylinder(0.4 * r, length, 12, x0=0.0))
+                         cylinder(0.4 * r, length, 8, x0=0.0))
         else:  # coupling: elastic element between two flanges
-            v, f = merge(cylinder(c.radius, length, 24, x0=0.0),
-                         cylinder(1.25 * c.radius, 0.2 * length, 24, x0=0.4 * length))
+            v, f = merge(cylinder(c.radius, length, 12, x0=0.0),
+                         cylinder(1.25 * c.radius, 0.2 * length, 12, x0=0.4 * length))
         h = self._mesh(
             f"/driveline/connectors/{c.name}", v, f, color=CONNECTOR_COLORS.get(c.kind),
             position=c.start, wxyz=tuple(q_from_x(d)))
@@ -424,22 +682,84 @@ class DrivelineScene:
             for h in self._labels:
                 h.visible = visible
 
-    def _set_camera(self, lo: np.ndarray, hi: np.ndarray) -> None:
-        centre = (lo + hi) / 2
-        span = float(max(hi[0] - lo[0], hi[2] - lo[2], 0.5))
-        position = centre + np.array([-0.12 * span, -0.85 * span, 0.32 * span])
+    def _frame(self, client: Any) -> None:
+        """Point `client`'s camera at the whole driveline (for its canvas aspect)."""
+        lay = self.layout
+        if lay is None:
+            return
+        try:
+            aspect = float(client.camera.aspect)
+        except Exception:
+            return
+        position, look_at = camera_view(frame_points(lay), aspect)
+        client.camera.fov = VIEW_FOV
+        client.camera.position = tuple(position)  # moves look_at along; then set it
+        client.camera.look_at = tuple(look_at)
+        self._framed[client.client_id] = (position, look_at, aspect, time.monotonic())
+
+    def _on_connect(self, client: Any) -> None:
+        with self._lock:
+            self._aspect = float(getattr(client.camera, "aspect", self._aspect))
+            self._frame(client)
+            self._set_initial_camera()
+        client.camera.on_update(self._on_camera)
+
+    def _on_camera(self, camera: Any) -> None:
+        """A tab's camera moved or its canvas changed size: while the camera is still where
+        :meth:`_frame` put it, frame again for the new aspect (the first camera message
+        of a page comes before its panels are laid out, with the window's aspect)."""
+        client = camera.client
+        with self._lock:
+            framed = self._framed.get(client.client_id)
+            if framed is None:
+                return
+            position, look_at, aspect, when = framed
+            scale = float(np.linalg.norm(position - look_at))
+            # Reports sent before the page applied the framing (and, while the position
+            # and look-at messages are applied one after the other, one in between) can
+            # arrive after it: a camera elsewhere counts as moved by the user only once
+            # the framing is FRAME_GRACE seconds old.
+            if np.linalg.norm(camera.position - position) > 1e-3 * scale:
+                if time.monotonic() - when > FRAME_GRACE:
+                    del self._framed[client.client_id]  # the user moved it: leave it alone
+                return
+            if abs(camera.aspect / aspect - 1.0) > 0.01:
+                self._aspect = float(camera.aspect)
+                self._frame(client)
+                self._set_initial_camera()
+
+    def _set_initial_camera(self) -> None:
+        """The camera of new tabs and of viser's "reset view": framed for the last seen
+        canvas aspect."""
+        if self.layout is None:
+            return
+        position, look_at = camera_view(frame_points(self.layout), self._aspect)
+        self.camera = (tuple(position), tuple(look_at))
         server = self._server
         if server is None:
             return
         try:
+            server.initial_camera.fov = VIEW_FOV
             server.initial_camera.position = tuple(position)
-            server.initial_camera.look_at = tuple(centre)
-            for client in server.get_clients().values():
-                client.camera.position = tuple(position)
-                client.camera.look_at = tuple(centre)
+            server.initial_camera.look_at = tuple(look_at)
         except Exception:
             pass
-        self.camera = (tuple(position), tuple(centre))
+
+    def _set_camera(self, reframe: bool) -> None:
+        """Initial camera for the current layout; with `reframe`, also move every open
+        tab's camera (a new driveline; a parameter change keeps the user's view)."""
+        self._set_initial_camera()
+        if not reframe or self._server is None:
+            return
+        try:
+            clients = list(self._server.get_clients().values())
+        except Exception:
+            return
+        for client in clients:
+            try:
+                self._frame(client)
+            except Exception:
+                pass
 
     # -- animation ------------------------------------------------------------------------
     def _atomic(self) -> Any:
@@ -452,17 +772,33 @@ class DrivelineScene:
     def _apply(self, body_angles: np.ndarray, shaft_angles: dict[str, np.ndarray],
                shaft_values: dict[str, np.ndarray] | None, contacts: dict[str, float] | None
                ) -> None:
-        """Pose: drawn body angles (per driveline body), angles at SEGMENTS + 1 points of
-        each shaft, colour values in [0, 1] per shaft segment, gear contact states."""
+        """Pose: drawn body angles (per driveline body), angles at segments + 1 points of
+        each shaft, colour values in [0, 1] at the same points, gear contact states."""
         lay = self.layout
         with self._lock, self._atomic():
-            for name, node in self._bodies.items():
-                if lay.bodies[name].kind == "fixed":
-                    continue
-                a = lay.bodies[name].sign * float(body_angles[self._body_index[name]])
+            drawn = {n: lay.bodies[n].sign * float(body_angles[self._body_index[n]])
+                     for n in (*self._round, *self._geared)}
+            for name in self._geared:  # gear bodies: one node each
+                a = drawn[name]
                 if abs(a - self._drawn.get(name, math.inf)) > 2e-4:  # else nothing to send
                     self._drawn[name] = a
-                    node.wxyz = (math.cos(a / 2), math.sin(a / 2), 0.0, 0.0)
+                    self._bodies[name].wxyz = (math.cos(a / 2), math.sin(a / 2), 0.0, 0.0)
+            marks = [drawn[n] for n in (*self._round, *self._geared)]
+            if marks and (self._drawn_marks is None
+                          or np.max(np.abs(np.subtract(marks, self._drawn_marks))) > 2e-4):
+                self._drawn_marks = np.asarray(marks)
+                q = qx(self._drawn_marks)
+                self._marks.batched_wxyzs = q
+                if self._drums is not None:
+                    self._drums.batched_wxyzs = q[:len(self._round)]
+                if self._pins is not None:
+                    ang = np.array([drawn[n] for n in self._cranks])
+                    c, s_ = np.cos(ang), np.sin(ang)
+                    off = self._pin_offset
+                    rotated = np.stack([off[:, 0], c * off[:, 1] - s_ * off[:, 2],
+                                        s_ * off[:, 1] + c * off[:, 2]], 1)
+                    self._pins.batched_wxyzs = qx(ang)
+                    self._pins.batched_positions = self._pin_centre + rotated
             if self._shaft_mesh is not None and shaft_angles:
                 seg = np.zeros(len(self._seg_base))
                 for name, sl in self._seg.items():
@@ -481,7 +817,7 @@ class DrivelineScene:
                         if name in shaft_values:
                             v = shaft_values[name]
                             vals[sl] = 0.5 * (v[:-1] + v[1:])
-                    self._shaft_mesh.batched_colors = colormap(vals)
+                    self._shaft_mesh.batched_colors = linear_rgb(colormap(vals))
             if contacts:
                 for g, c in contacts.items():
                     state = int(np.sign(round(c)))
@@ -502,10 +838,11 @@ class DrivelineScene:
         if colour:
             values = {}
         for name in self._seg:
-            shafts[name] = amplification * motion.shaft(name, t, SEGMENTS + 1,
+            n = self.segments(name) + 1
+            shafts[name] = amplification * motion.shaft(name, t, n,
                                                         oscillation_only=oscillation_only)
             if colour:
-                values[name] = np.abs(motion.stress(name, t, SEGMENTS + 1)) / scale
+                values[name] = np.abs(motion.stress(name, t, n)) / scale
         contacts = {g: motion.contact(g, t) for g in motion.gears}
         self._apply(body, shafts, values, contacts)
         return body
@@ -516,10 +853,10 @@ class DrivelineScene:
             return np.zeros(0)
         body = mode.bodies(wall)
         shafts, values = {}, {}
-        strains = {name: mode.strain(name, SEGMENTS + 1) for name in self._seg}
+        strains = {name: mode.strain(name, self.segments(name) + 1) for name in self._seg}
         peak = max([float(np.max(v)) for v in strains.values()] + [1e-300])
         for name in self._seg:
-            shafts[name] = mode.shaft(name, wall, SEGMENTS + 1)
+            shafts[name] = mode.shaft(name, wall, self.segments(name) + 1)
             values[name] = strains[name] / peak
         self._apply(body, shafts, values, None)
         return body
@@ -534,6 +871,10 @@ class DrivelineScene:
         if self.on_result is not None:
             self.on_result(d, result)
 
-    def node_name(self, body: str) -> str:
-        """Scene node name of `body` (its pose is ``wxyz`` of this node)."""
-        return f"/driveline/bodies/{body}"
+    def body_pose_ref(self, body: str) -> tuple[str, int | None]:
+        """Where the page holds the drawn rotation of `body`: (scene node, instance index)
+        - a gear body is a node (index None: the node's ``wxyz``), a round body is
+        instance `index` of the batched drum mesh ``/driveline/drums``."""
+        if body in self._bodies:
+            return f"/driveline/bodies/{body}", None
+        return "/driveline/drums", self._round.index(body)
