@@ -110,6 +110,40 @@ def run_in_pages(server: viser.ViserServer, source: str) -> bool:
         return False
 
 
+REVEAL_JS = """
+(() => {
+  // open the folder titled %s inside the "Parameters" folder, and scroll it into view
+  const title = %s;
+  const own = (e, text) => Array.from(e.childNodes).some(
+      n => n.nodeType === 3 && n.textContent.trim() === text);
+  const heads = Array.from(document.querySelectorAll('.mantine-Paper-root'))
+      .filter(e => e.style.cursor === 'pointer');
+  const top = heads.find(e => own(e, 'Parameters'));
+  const box = top && top.parentElement;
+  const head = box && heads.find(e => box.contains(e) && own(e, title));
+  if (!head) return;
+  const content = head.nextElementSibling;
+  if (!content || content.getAttribute('aria-hidden') === 'true') head.click();
+  setTimeout(() => head.scrollIntoView({block: 'start'}), 250);  // after it opened
+})();
+"""
+
+
+def reveal_folder(client: Any, title: str) -> bool:
+    """Open the parameter folder `title` in `client`'s page and scroll to it (a one-off
+    page script, like :func:`run_in_pages` but to one tab). False: not sent."""
+    try:
+        import json
+
+        from viser import _messages
+
+        src = REVEAL_JS % (json.dumps(title), json.dumps(title))
+        client._websock_connection.queue_message(_messages.RunJavascriptMessage(source=src))
+        return True
+    except Exception:
+        return False
+
+
 def big_arrays_from_fresh_pages(threshold: int = 1 << 20) -> bool:
     """Make glibc's malloc take every block of `threshold` bytes or more from fresh,
     zero-filled pages of the OS (``mallopt(M_MMAP_THRESHOLD)``), for the whole process.

@@ -34,6 +34,11 @@ class ParameterPanel:
         self.handles: dict[str, Any] = {}
         """Widget handle by change path (``"mesh2.backlash"``)."""
         self.controls: dict[str, Control] = {}
+        self._titles: dict[str, str] = {}
+
+    def folder_title(self, element: str) -> str | None:
+        """Title of the folder of element `element` ("body gear2"), None: it has none."""
+        return self._titles.get(element)
 
     def show(self, driveline: Any) -> None:
         """Replace the widgets by those of `driveline` (initial values = its values)."""
@@ -42,9 +47,13 @@ class ParameterPanel:
         self._subfolders.clear()
         self.handles.clear()
         self.controls.clear()
+        self._titles.clear()
         with self._folder:
             for group in groups(driveline):
                 self._subfolders.append(self._add_group(group))
+                paths = {c.path.split(".")[0] for c in group.controls}
+                if len(paths) == 1:  # one element's fields ("mesh2.backlash", ...)
+                    self._titles[paths.pop()] = group.title
 
     def _add_group(self, group: Group) -> Any:
         gui = self._gui

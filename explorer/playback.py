@@ -296,7 +296,8 @@ class Playback:
             cursor line.
         plot_lock: lock held while a plot handle is read and re-assigned (the plot panel's
             render lock), so a cursor move never puts back an older figure.
-        select: ``select(element_name)`` called when an element is clicked in 3D.
+        select: ``select(element_name, client)`` called when an element is clicked in 3D
+            (`client`: the tab that clicked, or None).
         fps: animation frame rate (<= 60).
         plot_hz: cursor update rate while playing (<= 5). Each update re-sends the whole
             plotly figure of every time plot (viser has no partial update) and the page
@@ -306,7 +307,7 @@ class Playback:
     """
 
     def __init__(self, gui: Any, scene: Any, *, time_plots: Sequence[Any] = (),
-                 plot_lock: Any = None, select: Callable[[str], None] | None = None,
+                 plot_lock: Any = None, select: Callable[[str, Any], None] | None = None,
                  fps: float = FPS, plot_hz: float = CURSOR_HZ) -> None:
         self.scene = scene
         self.time_plots = list(time_plots)
@@ -479,7 +480,7 @@ class Playback:
         self.scene.highlight(name)
         if self.select_callback is not None:
             try:
-                self.select_callback(name)
+                self.select_callback(name, client)
             except Exception:
                 pass
 
@@ -627,13 +628,19 @@ def _legend_html(lo: float, hi: float, title: str, note: str) -> str:
 
 def attach(app: Any, **kwargs: Any) -> Playback:
     """Playback controls for an :class:`explorer.app.Explorer`: the cursor on its torque and
-    acceleration plots, a click in 3D selects the element in its plot dropdowns."""
+    acceleration plots; a click in 3D selects the element in its plot dropdowns and opens
+    its parameter folder in the tab that clicked."""
+    from .app import reveal_folder
+
     view = app.view
 
-    def select(name: str) -> None:
+    def select(name: str, client: Any = None) -> None:
         for dropdown in (view.element, view.body):
             if name in tuple(dropdown.options) and dropdown.value != name:
                 dropdown.value = name  # fires the panel's own re-render
+        title = app.parameters.folder_title(name)
+        if client is not None and title is not None:
+            reveal_folder(client, title)
 
     return Playback(app.server.gui, app.scene,
                     time_plots=(view.torque_plot, view.acceleration_plot),

@@ -682,6 +682,20 @@ class DrivelineScene:
             for h in self._labels:
                 h.visible = visible
 
+    def frame(self, client: Any = None) -> None:
+        """Point the camera of `client` (default: every open tab) at the whole driveline,
+        as a new page gets it (and keep it framed while its canvas changes size)."""
+        with self._lock:
+            if client is not None:
+                clients = [client]
+            else:
+                try:
+                    clients = list(self._server.get_clients().values())
+                except Exception:
+                    clients = []
+            for c in clients:
+                self._frame(c)
+
     def _frame(self, client: Any) -> None:
         """Point `client`'s camera at the whole driveline (for its canvas aspect)."""
         lay = self.layout

@@ -185,3 +185,21 @@ def test_scene_draws_the_car_in_few_meshes() -> None:
     for b in d.bodies:  # every body has a pose in the page
         node, index = sc.body_pose_ref(b.name)
         assert (index is None) == (node == f"/driveline/bodies/{b.name}")
+
+
+def test_parameter_folder_of_a_picked_element() -> None:
+    """A click in 3D opens the element's folder: its title from the parameter panel."""
+    import viser
+
+    from explorer.panels import ParameterPanel
+
+    server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
+    try:
+        panel = ParameterPanel(server.gui, lambda *a: None)
+        panel.show(solver.load(Path(ASSETS[0]).parent / "locomotive.toml"))
+        assert panel.folder_title("motor_rotor") == "body motor_rotor"
+        assert panel.folder_title("mesh2") == "gear mesh2"
+        assert panel.folder_title("motor_shaft") == "shaft motor_shaft"
+        assert panel.folder_title("no_such_element") is None
+    finally:
+        server.stop()

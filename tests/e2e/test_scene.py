@@ -178,24 +178,89 @@ def test_mode_shape_animates(page: Page, app) -> None:
     assert a1 is not None and a2 is not None and a1 != a2
 
 
-def click_at(page: Page, point) -> None:
-    x, y = page.evaluate(JS_SCREEN, [float(v) for v in point])
-    page.mouse.click(x, y)
+JS_HIT = """([x, y]) => {
+  // Is page pixel (x, y) on the 3D canvas itself (not under a panel or a notification)?
+  return document.elementFromPoint(x, y) === window.__viserMutable.canvas;
+}"""
+
+JS_EYE = """() => {
+  // The camera position in the driveline's (viser world) coordinates.
+  const m = window.__viserMutable;
+  const p = m.camera.position.clone();
+  m.camera.parent ? m.camera.parent.localToWorld(p) : null;
+  return m.nodeRefFromName['/driveline'].worldToLocal(p).toArray();
+}"""
+
+
+def click_point(page: Page, app, name: str, candidates) -> tuple[float, float]:
+    """The page pixel of the first candidate point (driveline coordinates) that lands on
+    the 3D canvas with `name` in front (the app's own ray pick from the page's camera),
+    once the camera has stopped moving (two reads 0.3 s apart within 1 px). The canvas is
+    narrow in a 1280x800 window (~330 px between the plots and the controls): a point
+    that a moved camera put under a panel would click the panel."""
+    from explorer import geometry
+
+    deadline = time.monotonic() + 10
+    last = None
+    while time.monotonic() < deadline:
+        pts = [tuple(page.evaluate(JS_SCREEN, [float(v) for v in p])) for p in candidates]
+        if last is not None and all(math.dist(a, b) < 1.0 for a, b in zip(pts, last)):
+            eye = np.asarray(page.evaluate(JS_EYE))
+            for p, xy in zip(candidates, pts):
+                seen = geometry.pick(app.scene.layout, eye, np.asarray(p) - eye)
+                if seen == name and page.evaluate(JS_HIT, list(xy)):
+                    return xy
+            raise AssertionError(f"no point of {name} in view on the 3D canvas: {pts}")
+        last = pts
+        time.sleep(0.3)
+    raise AssertionError("the camera did not settle")
+
+
+def shaft_points(s, k: int = 9) -> list[np.ndarray]:
+    """Points on the axis and the surface of a shaft, from its middle outwards."""
+    a, e = np.asarray(s.start), np.asarray(s.end)
+    out = []
+    for t in sorted(np.linspace(0.1, 0.9, k), key=lambda t: abs(t - 0.5)):
+        c = a + t * (e - a)
+        out += [c] + [c + s.radius * 0.8 * np.asarray(d) for d in
+                      ((0, -1, 0), (0, 0, 1), (0, 0, -1), (0, 1, 0))]
+    return out
+
+
+JS_FOLDER_SHOWN = """(title) => {
+  // the parameter folder `title` is open and its header inside the window
+  const own = (e, text) => Array.from(e.childNodes).some(
+      n => n.nodeType === 3 && n.textContent.trim() === text);
+  const heads = Array.from(document.querySelectorAll('.mantine-Paper-root'));
+  const top = heads.find(e => own(e, 'Parameters'));
+  const h = top && heads.find(e => top.parentElement.contains(e) && own(e, title));
+  if (!h) return false;
+  const r = h.getBoundingClientRect();
+  const content = h.nextElementSibling;
+  return !!content && content.getAttribute('aria-hidden') !== 'true'
+      && r.top >= 0 && r.bottom <= window.innerHeight;
+}"""
 
 
 def test_click_in_3d_selects_in_panels_and_plots(page: Page, app) -> None:
     """A click on a body (an instance of the batched drums) and on a shaft (a ray pick on
-    the layout) in the page selects it: the 3D panel says so, the plot dropdowns take it
-    and the plots in the page are redrawn for it."""
+    the layout) in the page selects it: the 3D panel says so, the plot dropdowns take it,
+    the plots in the page are redrawn for it and its parameter folder opens in view."""
     from pageutil import wait_plot
 
     pb, view, lay = app.playback, app.view, app.scene.layout
     pb.pause()
+    app.scene.frame()  # earlier tests (keys, clicks) may have moved the camera
     try:
-        # the motor rotor's free face (towards the camera; the motor shaft leaves the
-        # other one), halfway down
+        # the motor rotor: its free face (the motor shaft leaves the other one), its
+        # centre, and points on its rim facing the camera
         b = lay.bodies["motor_rotor"]
-        click_at(page, np.asarray(b.position) + (-b.width / 2, 0.0, -0.5 * b.radius))
+        c = np.asarray(b.position)
+        x, y = click_point(page, app, "motor_rotor",
+                           [c + (-b.width / 2, 0.0, -0.5 * b.radius), c,
+                            c + (-b.width / 2, -0.5 * b.radius, 0.0),
+                            c + (0.0, -0.9 * b.radius, 0.0)])
+        page.mouse.click(x, y)
         page.wait_for_function(
             "() => document.body.innerText.includes('selected: motor_rotor')", timeout=10_000)
         assert view.body.value == "motor_rotor"
@@ -203,13 +268,15 @@ def test_click_in_3d_selects_in_panels_and_plots(page: Page, app) -> None:
         page.wait_for_function(
             "() => !!window.__viserMutable.nodeRefFromName['/driveline/selection']",
             timeout=10_000)  # the magenta box around it
-        # the middle of the motor shaft
-        s = lay.shafts["motor_shaft"]
-        click_at(page, (np.asarray(s.start) + s.end) / 2)
+        page.wait_for_function(JS_FOLDER_SHOWN, arg="body motor_rotor", timeout=10_000)
+        # a point of the motor shaft in view (the rotor hides part of it)
+        x, y = click_point(page, app, "motor_shaft", shaft_points(lay.shafts["motor_shaft"]))
+        page.mouse.click(x, y)
         page.wait_for_function(
             "() => document.body.innerText.includes('selected: motor_shaft')", timeout=10_000)
         assert view.element.value == "motor_shaft"
         wait_plot(page, "motor_shaft: torque [N m]", "p => p.traces.length > 0")
+        page.wait_for_function(JS_FOLDER_SHOWN, arg="shaft motor_shaft", timeout=10_000)
     finally:
         view.element.value, view.body.value = "mesh2", "gear2"
 
