@@ -397,6 +397,8 @@ class Playback:
             self.t = 0.0
         self.mode_select.options = ("simulation",)
         self.mode_select.value = "simulation"
+        if bool(self.labels.value) != self.scene.labels_visible:  # the scene's default
+            self.labels.value = self.scene.labels_visible
         self._refresh_modes(driveline)
 
     def play(self) -> None:

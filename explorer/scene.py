@@ -53,6 +53,11 @@ CONNECTOR_COLORS = {"coupling": (60, 150, 80), "spring": (40, 40, 40), "joint": 
 MARK_COLOR = (30, 30, 30)
 CONTACT_COLORS = {1: (40, 170, 60), -1: (240, 140, 20), 0: (220, 30, 30)}
 SELECT_COLOR = (255, 40, 200)
+LABELS_MAX = 24
+"""Labels are on by default for a driveline of at most this many elements (the
+locomotive: 19); a larger one (the car: 40) starts without them: its names crowd over
+the crankshaft, and each label is a few more quads for software WebGL to draw every
+frame. The "labels" checkbox turns them on."""
 PIN_COLOR = (200, 60, 50)
 GROUND = "lines"
 """The floor: "lines" (line segments), "grid" (viser's grid shader) or "" (none)."""
@@ -419,6 +424,8 @@ class DrivelineScene:
             old = self.layout
             reframe = old is None or sorted(old.element_names()) != sorted(lay.element_names())
             self.driveline, self.layout = driveline, lay
+            if reframe:  # another driveline: its default (a parameter change keeps it)
+                self._labels_visible = len(lay.element_names()) <= LABELS_MAX
             sc = self._scene
             sc.remove_by_name("/driveline")
             self._bodies.clear()
@@ -675,6 +682,10 @@ class DrivelineScene:
         v, f = box(tuple(lo), tuple(hi))
         self._selection = self._mesh("/driveline/selection", v, f,
                                                       color=SELECT_COLOR, wireframe=True)
+
+    @property
+    def labels_visible(self) -> bool:
+        return self._labels_visible
 
     def show_labels(self, visible: bool) -> None:
         self._labels_visible = visible

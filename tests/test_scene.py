@@ -187,6 +187,31 @@ def test_scene_draws_the_car_in_few_meshes() -> None:
         assert (index is None) == (node == f"/driveline/bodies/{b.name}")
 
 
+def test_labels_default_on_small_off_large_drivelines() -> None:
+    """Labels start on for the locomotive (19 elements) and off for the car (40: the names
+    crowd over the crankshaft); a parameter change keeps the user's choice, another
+    driveline gets its own default."""
+    fake = _FakeScene()
+    sc = S.DrivelineScene(fake, server=None)
+    loco = solver.load(Path(ASSETS[0]).parent / "locomotive.toml")
+    car = solver.load(Path(ASSETS[0]).parent / "car.toml")
+    assert len(G.layout(loco).element_names()) <= S.LABELS_MAX < len(G.layout(car).element_names())
+
+    def label_visibility() -> set[bool]:
+        return {kw["visible"] for m, n, kw in fake.calls[start:] if m == "add_label"}
+
+    start = len(fake.calls)
+    sc.show(car)
+    assert sc.labels_visible is False and label_visibility() == {False}
+    sc.show_labels(True)
+    start = len(fake.calls)
+    sc.show(car.with_changes({"stage1.backlash": 0.0}))  # same elements: kept
+    assert sc.labels_visible is True and label_visibility() == {True}
+    start = len(fake.calls)
+    sc.show(loco)
+    assert sc.labels_visible is True and label_visibility() == {True}
+
+
 def test_parameter_folder_of_a_picked_element() -> None:
     """A click in 3D opens the element's folder: its title from the parameter panel."""
     import viser
