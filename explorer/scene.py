@@ -687,6 +687,13 @@ class DrivelineScene:
     def labels_visible(self) -> bool:
         return self._labels_visible
 
+    def clear_selection(self) -> None:
+        """Remove the box around the selected element (if any)."""
+        with self._lock:
+            if self._selection is not None:
+                self._selection.remove()
+                self._selection = None
+
     def show_labels(self, visible: bool) -> None:
         self._labels_visible = visible
         with self._lock:

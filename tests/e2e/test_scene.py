@@ -5,7 +5,8 @@ The tests read the three.js pose of a body node in the page
 (``window.__viserMutable.nodeRefFromName[...]``, internal to viser) and compare it with the
 vibratory angle the playback computes from the result at the scrubbed time; the budget
 test measures the page's frame rate (requestAnimationFrame) and the server's CPU while
-the car animates; the screenshot test writes assets/locomotive-3d.png and assets/car-3d.png.
+the car animates; the screenshot test writes locomotive-3d.png and car-3d.png into
+test-artifacts/ (into assets/ with WAVETRAIN_UPDATE_ASSETS=1).
 """
 
 from __future__ import annotations
@@ -303,9 +304,15 @@ def _open(browser, app, viewport: dict) -> tuple:
     return ctx, pg
 
 
+UPDATE_ASSETS = "WAVETRAIN_UPDATE_ASSETS"
+"""Set to 1 to write the screenshots into assets/ (the README's images); by default they
+go to test-artifacts/, so a test run does not change the repository."""
+
+
 def _screenshot(browser, app, preset: str) -> Path:
     _wait_motion(app, preset)
     pb = app.playback
+    app.scene.clear_selection()  # no box left from the click test
     ctx, pg = _open(browser, app, {"width": 1920, "height": 1080})
     try:
         pb.seek(SHOT_TIME[preset] * pb.motion.duration)
@@ -318,7 +325,9 @@ def _screenshot(browser, app, preset: str) -> Path:
         except Exception:
             pass
         time.sleep(0.5)
-        out = ROOT / "assets" / f"{preset}-3d.png"
+        where = ROOT / ("assets" if os.environ.get(UPDATE_ASSETS) == "1" else "test-artifacts")
+        where.mkdir(exist_ok=True)
+        out = where / f"{preset}-3d.png"
         box = pg.evaluate("() => { const r = window.__viserMutable.canvas"
                           ".getBoundingClientRect(); return {x: r.x, y: r.y, "
                           "width: r.width, height: r.height}; }")
