@@ -132,6 +132,20 @@ def mark() -> tuple[np.ndarray, np.ndarray]:
     return v, f
 
 
+def icosahedron() -> tuple[np.ndarray, np.ndarray]:
+    """A unit icosahedron (12 vertices, 20 outward faces): a gear's contact ball."""
+    t = (1.0 + math.sqrt(5.0)) / 2.0
+    v = np.array([(-1, t, 0), (1, t, 0), (-1, -t, 0), (1, -t, 0), (0, -1, t), (0, 1, t),
+                  (0, -1, -t), (0, 1, -t), (t, 0, -1), (t, 0, 1), (-t, 0, -1), (-t, 0, 1)],
+                 float)
+    v /= np.linalg.norm(v, axis=1, keepdims=True)
+    f = np.array([(0, 11, 5), (0, 5, 1), (0, 1, 7), (0, 7, 10), (0, 10, 11), (1, 5, 9),
+                  (5, 11, 4), (11, 10, 2), (10, 7, 6), (7, 1, 8), (3, 9, 4), (3, 4, 2),
+                  (3, 2, 6), (3, 6, 8), (3, 8, 9), (4, 9, 5), (2, 4, 11), (6, 2, 10),
+                  (8, 6, 7), (9, 8, 1)])
+    return v.astype(np.float32), f.astype(np.uint32)
+
+
 def shaft_segments(shaft: geometry.ShaftGeom) -> int:
     """Segments drawn for a shaft (see SEGMENT_ASPECT)."""
     n = shaft.drawn_length / (SEGMENT_ASPECT * 2.0 * shaft.radius)
@@ -378,8 +392,10 @@ class DrivelineScene:
         self._body_index: dict[str, int] = {}
         self._wheel_nodes: dict[str, list[Any]] = {}
         self._labels: list[Any] = []
-        self._contacts: dict[str, Any] = {}
+        self._contact_mesh: Any = None
         self._contact_state: dict[str, int] = {}
+        """Gear mesh -> contact state drawn (1 drive flank, -1 coast flank, 0 gap), in
+        the order of the contact mesh's instances."""
         self._shaft_mesh: Any = None
         self._stripe_mesh: Any = None
         self._seg: dict[str, slice] = {}
@@ -434,7 +450,6 @@ class DrivelineScene:
             self._drawn_marks = None
             self._wheel_nodes.clear()
             self._labels.clear()
-            self._contacts.clear()
             self._contact_state.clear()
             self._selection = None
             self._body_index = {b.name: i for i, b in enumerate(driveline.bodies)}
@@ -445,13 +460,7 @@ class DrivelineScene:
             self._add_shafts(lay)
             for c in lay.connectors.values():
                 self._add_connector(c)
-            for g in lay.gears.values():
-                h = sc.add_icosphere(f"/driveline/contact/{g.name}",
-                                     radius=max(0.6 * g.wheel_from.module, 0.004),
-                                     color=CONTACT_COLORS[1], subdivisions=0,
-                                     position=g.pitch_point)
-                self._contacts[g.name] = h
-                self._contact_state[g.name] = 1
+            self._add_contacts(lay)
             for name in lay.element_names():
                 position, anchor = lay.label(name)
                 self._labels.append(sc.add_label(
@@ -460,6 +469,28 @@ class DrivelineScene:
         self._set_camera(reframe)
         if self.on_show is not None:
             self.on_show(driveline)
+
+    def _add_contacts(self, lay: geometry.Layout) -> None:
+        """The contact balls on the pitch points: instances of one batched mesh, one draw
+        call. In software WebGL a draw call costs ~2 ms of the page's GPU process a frame
+        whatever it draws (hiding the car's three separate balls, a few hundred pixels,
+        saved 5-8 ms a frame in 3 of 3 A/B pairs; its six wheel meshes, 12 ms)."""
+        self._contact_mesh = None
+        gears = list(lay.gears.values())
+        for g in gears:
+            self._contact_state[g.name] = 1
+        if not gears:
+            return
+        v, f = icosahedron()
+        r = [max(0.6 * g.wheel_from.module, 0.004) for g in gears]
+        self._contact_mesh = self._scene.add_batched_meshes_simple(
+            "/driveline/contacts", v, f,
+            batched_wxyzs=np.tile((1.0, 0.0, 0.0, 0.0), (len(gears), 1)),
+            batched_positions=np.array([g.pitch_point for g in gears]),
+            batched_scales=np.array([(x, x, x) for x in r]),
+            batched_colors=linear_rgb([CONTACT_COLORS[1]] * len(gears)), lod="off",
+            flat_shading=True, cast_shadow=False, receive_shadow=False)
+        self._contact_mesh.on_click(self._ray_pick)
 
     def _add_ground(self, lo: np.ndarray, hi: np.ndarray) -> None:
         """A floor under the driveline: lines every GROUND_CELL metres.
@@ -850,12 +881,16 @@ class DrivelineScene:
                             v = shaft_values[name]
                             vals[sl] = 0.5 * (v[:-1] + v[1:])
                     self._shaft_mesh.batched_colors = linear_rgb(colormap(vals))
-            if contacts:
+            if contacts and self._contact_mesh is not None:
+                changed = False
                 for g, c in contacts.items():
                     state = int(np.sign(round(c)))
-                    if self._contact_state.get(g) != state and g in self._contacts:
+                    if g in self._contact_state and self._contact_state[g] != state:
                         self._contact_state[g] = state
-                        self._contacts[g].color = CONTACT_COLORS[state]
+                        changed = True
+                if changed:
+                    self._contact_mesh.batched_colors = linear_rgb(
+                        [CONTACT_COLORS[st] for st in self._contact_state.values()])
 
     def pose(self, motion: Any, t: float, amplification: float, *,
              oscillation_only: bool = False) -> np.ndarray:

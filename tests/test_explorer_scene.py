@@ -178,10 +178,12 @@ def test_scene_draws_the_car_in_few_meshes() -> None:
               if m in ("add_mesh_simple", "add_batched_meshes_simple", "add_icosphere")]
     batched = {n for m, n in meshes if m == "add_batched_meshes_simple"}
     assert batched == {"/driveline/drums", "/driveline/marks", "/driveline/pins",
-                       "/driveline/shafts", "/driveline/shaft_stripes"}
+                       "/driveline/shafts", "/driveline/shaft_stripes", "/driveline/contacts"}
     wheels = [n for m, n in meshes if "/wheel_" in n]
     assert len(wheels) == 2 * len(d.gears)
-    assert len(meshes) <= 5 + len(wheels) + len(d.couplings) + len(d.springs) + len(d.gears)
+    # in software WebGL every draw call costs ~2 ms of the page's frame: one mesh per
+    # batched kind, per wheel and per connector, nothing per body, shaft or gear mesh
+    assert len(meshes) == len(batched) + len(wheels) + len(d.couplings) + len(d.springs)
     for b in d.bodies:  # every body has a pose in the page
         node, index = sc.body_pose_ref(b.name)
         assert (index is None) == (node == f"/driveline/bodies/{b.name}")
@@ -228,3 +230,31 @@ def test_parameter_folder_of_a_picked_element() -> None:
         assert panel.folder_title("no_such_element") is None
     finally:
         server.stop()
+
+
+def test_icosahedron_is_a_closed_outward_unit_ball() -> None:
+    v, f = S.icosahedron()
+    assert v.shape == (12, 3) and f.shape == (20, 3)
+    assert np.allclose(np.linalg.norm(v, axis=1), 1.0)
+    edges = {tuple(sorted(e)) for tri in f for e in ((tri[0], tri[1]), (tri[1], tri[2]),
+                                                     (tri[2], tri[0]))}
+    assert len(edges) == 30  # closed: every edge shared by two faces
+    for tri in f:
+        a, b, c = v[tri]
+        assert np.dot(np.cross(b - a, c - a), a + b + c) > 0
+
+
+def test_contact_colours_follow_the_gear_states() -> None:
+    """The contact balls are instances of one mesh; a state change re-sends their colours
+    (green drive flank, orange coast flank, red in the gap), nothing else does."""
+    fake = _FakeScene()
+    sc = S.DrivelineScene(fake, server=None)
+    d = solver.load(Path(ASSETS[0]).parent / "locomotive.toml")
+    sc.show(d)
+    h = sc._contact_mesh
+    n = len(d.bodies)
+    sc._apply(np.zeros(n), {}, None, {"mesh1": 1.0, "mesh2": 1.0})
+    assert not hasattr(h, "batched_colors")  # unchanged: nothing sent
+    sc._apply(np.zeros(n), {}, None, {"mesh1": 0.0, "mesh2": -1.0})
+    assert h.batched_colors.tolist() == S.linear_rgb(
+        [S.CONTACT_COLORS[0], S.CONTACT_COLORS[-1]]).tolist()
