@@ -242,7 +242,7 @@ class Assembly:
         enf.
 
         Linear clusters' inverse Jacobians take sum(m_c^2) floats at cl[:, C_INV_OFF]
-        (filled by kernel.prepare_linear). Shaft ends are sorted by cluster."""
+        (filled by kernel.prepare_linear). Shaft ends are sorted by cluster and body."""
         nb, ns = len(self.inertia), len(self.sh_z)
         mconst = np.zeros(nb)  # the constant external torques on each body [N m]
         for k in range(len(self.tq_code)):
@@ -263,13 +263,13 @@ class Assembly:
         ends = []
         for j in range(ns):
             for side, body in ((0, self.sh_left[j]), (1, self.sh_right[j])):
-                ends.append((int(self.cluster_of[body]), j, side, int(body)))
-        ends.sort()
+                ends.append((int(self.cluster_of[body]), int(body), j, side))
+        ends.sort()  # by cluster, then body: a body's ends are consecutive
         eni = np.zeros((len(ends), 8), np.int64)
         enf = np.zeros((len(ends), 6))
         end_left = np.zeros(ns, np.int64)
         n_ptr = np.zeros(ncl + 1, np.int64)
-        for p, (c, j, side, body) in enumerate(ends):
+        for p, (c, body, j, side) in enumerate(ends):
             uoff, ln = self.sh_buf_off[j], self.sh_buf_len[j]
             voff = uoff + 2 * ln
             local = nb if self.fixed[body] else body  # its row of the kernel's wb

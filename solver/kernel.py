@@ -54,6 +54,10 @@ OK, NEWTON_FAILED, NOT_FINITE = 0, 1, 2
 NEWTON_TOL = 1e-12
 NEWTON_STALL = 1e-8  # accept a stalled Newton update below this (rounding floor)
 NEWTON_MAXITER = 60
+NEWTON_ACCEPT = 1e-6
+"""An update below this (relative) is accepted without evaluating the residual again: with
+Newton's quadratic convergence the next update would be ~1e-12 (1e-13..1e-16 measured on
+both presets); the forces and torques are carried to the accepted speeds to first order."""
 
 # bf: body floats
 (B_INERTIA, B_DAMPING, B_ZSUM, B_ETAZ, B_CRANK_MR2, B_CRANK_LAM, B_CRANK_PHASE, B_HAS_CRANK,
@@ -169,10 +173,10 @@ def body_torque(i, th, w, h, bi, tf, ti, tqs, harm, btq):
         elif code == 2:  # drag
             c0 = tf[k, 0]
             c2 = tf[k, 1]
-            vs = tf[k, 2]
-            th_ = math.tanh(w / vs)
+            ivs = 1.0 / tf[k, 2]  # 1 / regularisation speed (off the w -> torque path)
+            th_ = math.tanh(w * ivs)
             m -= c0 * th_ + c2 * w * abs(w)
-            dm -= c0 * (1.0 - th_ * th_) / vs + 2.0 * c2 * abs(w)
+            dm -= c0 * (1.0 - th_ * th_) * ivs + 2.0 * c2 * abs(w)
         elif code == 3:  # motor
             f = tqs[k, Q_TAB]
             tq = tf[k, 0]
@@ -182,8 +186,9 @@ def body_torque(i, th, w, h, bi, tf, ti, tqs, harm, btq):
             if aw <= wb:
                 m += f * tq * rip
             else:
-                m += f * tq * wb / aw * rip
-                dm -= f * tq * wb / (aw * w) * rip
+                iaw = 1.0 / aw
+                m += f * tq * wb * iaw * rip
+                dm -= f * tq * wb * iaw / w * rip
         else:  # engine: gas torque as a harmonic series in crank angle
             f = tqs[k, Q_TAB]
             mean = tf[k, 0]
@@ -498,18 +503,17 @@ def _torque_time(c, t, bi, tf, ti, tab, tqs, btq, cl, cb_idx):
                     tqs[k, Q_RIPPLE] = 1.0 + tf[k, 2] * math.sin(2.0 * math.pi * tf[k, 3] * t)
 
 
-@njit(cache=True, inline="always", error_model="numpy")
-def _block_arrivals(nk, wav, es, eslot, eni, enf, winb, zwb, etb, nb):
+@njit(cache=True, error_model="numpy", _nrt=False, nogil=True)
+def _block_arrivals(nk, wav, es, eslot, eni, enf, winb, zwb, etb, nb, any_eta):
     """The waves arriving at every shaft end in each step of the block (winb[p, k]: end p,
     step n + k -> n + k + 1) and the forcing they bring to the free bodies (zwb = sum 2 Z
     w_in, etb = sum 2 eta Z (w_in+ - w_in), per body and step).
 
     All of them left the far ends before the block began; in the doubled rings the samples
-    of a whole block are consecutive (no wrap)."""
-    for i in range(nb):
-        for k in range(nk):
-            zwb[i, k] = 0.0
-            etb[i, k] = 0.0
+    of a whole block are consecutive (no wrap). A body's ends are consecutive (assembly
+    sorts them): the first one sets the body's rows, the others add to them, so rows of
+    bodies without shaft ends stay zero (and etb stays zero when no shaft has end
+    damping)."""
     for p in range(eni.shape[0]):
         i0 = eslot[p] - eni[p, EN_BACK]
         if i0 < 0:
@@ -525,20 +529,32 @@ def _block_arrivals(nk, wav, es, eslot, eni, enf, winb, zwb, etb, nb):
         i = eni[p, EN_LOCAL]
         if i < nb:  # a free body
             z2 = 2.0 * enf[p, EN_Z]
-            ez2 = 2.0 * enf[p, EN_EZ]
-            prev = es[p, ES_WIN]
-            for k in range(nk):
-                win = winb[p, k]
-                zwb[i, k] += z2 * win
-                etb[i, k] += ez2 * (win - prev)
-                prev = win
+            first = p == 0 or eni[p - 1, EN_LOCAL] != i
+            if first:
+                for k in range(nk):
+                    zwb[i, k] = z2 * winb[p, k]
+            else:
+                for k in range(nk):
+                    zwb[i, k] += z2 * winb[p, k]
+            if any_eta:
+                ez2 = 2.0 * enf[p, EN_EZ]
+                d0 = ez2 * (winb[p, 0] - es[p, ES_WIN])
+                if first:
+                    etb[i, 0] = d0
+                    for k in range(1, nk):
+                        etb[i, k] = ez2 * (winb[p, k] - winb[p, k - 1])
+                else:
+                    etb[i, 0] += d0
+                    for k in range(1, nk):
+                        etb[i, k] += ez2 * (winb[p, k] - winb[p, k - 1])
 
 
-@njit(cache=True, inline="always", error_model="numpy")
-def _block_departures(nk, rem0, every, n, h, wav, es, eslot, eni, winb, wb, o_shw):
+@njit(cache=True, error_model="numpy", _nrt=False, nogil=True)
+def _block_departures(nk, rem0, every, o0, h, wav, es, eslot, eni, winb, wb, o_shw):
     """Departing waves u_out = omega - w_in of every shaft end for the block (wb: the
     bodies' new speeds per step; its last row is zero, for fixed bodies) into their rings;
-    the wave integrals and their output samples."""
+    the wave integrals and their output samples (o0: index of the block's first output
+    sample, rem0 steps into the block)."""
     hh = 0.5 * h
     for p in range(eni.shape[0]):
         i = eni[p, EN_LOCAL]
@@ -550,19 +566,25 @@ def _block_departures(nk, rem0, every, n, h, wav, es, eslot, eni, winb, wb, o_sh
         prev = wav[wr + slot]
         integ = es[p, ES_INT]
         rem = rem0
+        o = o0
+        s1 = slot + 1
         for k in range(nk):
             out = wb[i, k] - winb[p, k]
             integ += hh * (prev + out)
             prev = out
-            slot += 1
-            if slot == bl:
-                slot = 0
-            wav[wr + slot] = out
-            wav[wr + slot + bl] = out
+            s = s1 + k
+            if s >= bl:
+                s -= bl
+            wav[wr + s] = out
+            wav[wr + s + bl] = out
             rem -= 1
             if rem == 0:
                 rem = every
-                o_shw[(n + k + 1) // every, j, col] = integ
+                o_shw[o, j, col] = integ
+                o += 1
+        slot += nk
+        if slot >= bl:
+            slot -= bl
         eslot[p] = slot
         es[p, ES_INT] = integ
         es[p, ES_WIN] = winb[p, nk - 1]
@@ -1012,8 +1034,8 @@ def _pair_block(c, n, nk, rem0, every, h, bs, escr, st, acc, zwb, etb, wb, linv,
 
 @njit(cache=True, inline="always", error_model="numpy")
 def _body_terms(i, th, th1, w1, h, zw, bf, bi, tf, ti, tqs, harm, btq):
-    """(R(t1), dR/dw+, M(t1), a) of body i at the trial speed w1 (angles th -> th1): the
-    terms of _eval_cluster for one body; a = I(theta_bar) + eta Z."""
+    """(R(t1), dR/dw+, M(t1), a, dM/dw+) of body i at the trial speed w1 (angles th ->
+    th1): the terms of _eval_cluster for one body; a = I(theta_bar) + eta Z."""
     irec_b = crank_inertia(bf, i, 0.5 * (th + th1))
     _, direc1 = crank_terms(bf, i, th1)
     mt, dmt = body_torque(i, th1, w1, h, bi, tf, ti, tqs, harm, btq)
@@ -1021,7 +1043,7 @@ def _body_terms(i, th, th1, w1, h, zw, bf, bi, tf, ti, tqs, harm, btq):
     z = bf[i, B_ZSUM]
     r1 = mt - d * w1 - 0.5 * direc1 * w1 * w1 - z * w1 + zw
     dr1 = dmt - d - direc1 * w1 - z
-    return r1, dr1, mt, bf[i, B_INERTIA] + irec_b + bf[i, B_ETAZ]
+    return r1, dr1, mt, bf[i, B_INERTIA] + irec_b + bf[i, B_ETAZ], dmt
 
 
 @njit(cache=True, error_model="numpy", _nrt=False, nogil=True)
@@ -1036,6 +1058,7 @@ def _newton_single_block(c, n, nk, rem0, every, h, state, out, model):
     o_body, o_sht, o_shw, o_elf, o_elct, o_env, o_energy = out
     i = cb_idx[cl[c, C_B0]]
     hh = 0.5 * h
+    invh = 1.0 / h
     inertia = bf[i, B_INERTIA]
     etaz = bf[i, B_ETAZ]
     d = bf[i, B_DAMPING]
@@ -1049,6 +1072,8 @@ def _newton_single_block(c, n, nk, rem0, every, h, state, out, model):
     eta = acc[c, A_ETA]
     evals = 0
     rem = rem0
+    # a crank's R carried to first order would miss its I'' term: no early acceptance
+    smooth = bf[i, B_HAS_CRANK] == 0.0
     for k in range(nk):
         s = n + k
         _torque_time(c, (s + 1) * h, bi, tf, ti, tab, tqs, btq, cl, cb_idx)
@@ -1059,12 +1084,17 @@ def _newton_single_block(c, n, nk, rem0, every, h, state, out, model):
         err_prev = np.inf
         while True:
             th1 = th + hh * (w + w1)
-            r1, dr1, mt, a = _body_terms(i, th, th1, w1, h, zw, bf, bi, tf, ti, tqs, harm, btq)
+            r1, dr1, mt, a, dmt = _body_terms(i, th, th1, w1, h, zw, bf, bi, tf, ti, tqs, harm,
+                                              btq)
             it += 1
             dw = -(a * (w1 - w) - ef - hh * (r + r1)) / (a - hh * dr1)
             w1 += dw
             err = abs(dw) / (1.0 + abs(w1))
             if err < NEWTON_TOL:
+                break
+            if smooth and err < NEWTON_ACCEPT:  # converged to ~err^2: carry R, M to w1
+                r1 += dr1 * dw
+                mt += dmt * dw
                 break
             if it >= 3 and err < NEWTON_STALL and err > 0.5 * err_prev:
                 break
@@ -1077,9 +1107,9 @@ def _newton_single_block(c, n, nk, rem0, every, h, state, out, model):
         eta -= 0.5 * (w + w1) * (etaz * (w1 - w) - ef)
         th1 = th + hh * (w + w1)
         if bf[i, B_HAS_CRANK] == 0.0:
-            ac = (r1 + ef / h) * bf[i, B_INV_A]
+            ac = (r1 + ef * invh) * bf[i, B_INV_A]
         else:
-            ac = (r1 + ef / h) / (inertia + crank_inertia(bf, i, th1) + etaz)
+            ac = (r1 + ef * invh) / (inertia + crank_inertia(bf, i, th1) + etaz)
         th = th1
         w = w1
         r = r1
@@ -1126,9 +1156,14 @@ def _newton_pair_block(c, n, nk, rem0, every, h, state, out, model, ns):
     ia = ei[e, E_A]
     ib = ei[e, E_B]
     hh = 0.5 * h
+    invh = 1.0 / h
     scale = lel[e, L_SCALE]
     backlash = lel[e, L_GEAR] == 2.0
     mesh = code == EL_GEAR_CODE and ef[e, 1] != 0.0  # a mesh with stiffness variation
+    # early acceptance (NEWTON_ACCEPT) only for force laws without kinks or steep
+    # regularisations (not gears, not dry friction) between bodies without cranks
+    smooth = ((code == 0 or code == 1 or code == 4) and bf[ia, B_HAS_CRANK] == 0.0
+              and bf[ib, B_HAS_CRANK] == 0.0)
     x0 = 0.0
     s0 = 0.0
     c0 = 1.0
@@ -1189,10 +1224,10 @@ def _newton_pair_block(c, n, nk, rem0, every, h, state, out, model, ns):
         while True:
             tha1 = tha + hh * (wa + wa1)
             thb1 = thb + hh * (wbb + wb1)
-            r1a, dra, mta, a_a = _body_terms(ia, tha, tha1, wa1, h, zwa, bf, bi, tf, ti, tqs,
-                                             harm, btq)
-            r1b, drb, mtb, a_b = _body_terms(ib, thb, thb1, wb1, h, zwo, bf, bi, tf, ti, tqs,
-                                             harm, btq)
+            r1a, dra, mta, a_a, dmta = _body_terms(ia, tha, tha1, wa1, h, zwa, bf, bi, tf, ti,
+                                                   tqs, harm, btq)
+            r1b, drb, mtb, a_b, dmtb = _body_terms(ib, thb, thb1, wb1, h, zwo, bf, bi, tf, ti,
+                                                   tqs, harm, btq)
             if mesh:
                 f, fe, fd, fv, ga, gb, ve, dve, ctn = gear_force(ef, e, tha1, thb1, wa1, wb1,
                                                                  x0, s0, c0)
@@ -1208,9 +1243,9 @@ def _newton_pair_block(c, n, nk, rem0, every, h, state, out, model, ns):
             j_aa = a_a - hh * dra + hh * ga * ga * kk
             j_bb = a_b - hh * drb + hh * gb * gb * kk
             j_ab = -hh * ga * gb * kk
-            det = j_aa * j_bb - j_ab * j_ab
-            dwa = (j_bb * -res_a - j_ab * -res_b) / det
-            dwb = (j_aa * -res_b - j_ab * -res_a) / det
+            idet = 1.0 / (j_aa * j_bb - j_ab * j_ab)
+            dwa = (j_ab * res_b - j_bb * res_a) * idet
+            dwb = (j_ab * res_a - j_aa * res_b) * idet
             wa1 += dwa
             wb1 += dwb
             err = abs(dwa) / (1.0 + abs(wa1))
@@ -1218,6 +1253,18 @@ def _newton_pair_block(c, n, nk, rem0, every, h, state, out, model, ns):
             if not (eb <= err):
                 err = eb
             if err < NEWTON_TOL:
+                break
+            if smooth and err < NEWTON_ACCEPT:  # converged to ~err^2: carry f to the speeds
+                dva = ga * dwa - gb * dwb  # change of the relative speed
+                dfe = fd * hh * dva
+                ve += fe * hh * dva
+                fe += dfe
+                df = kk * dva
+                f += df
+                r1a += dra * dwa - ga * df
+                r1b += drb * dwb + gb * df
+                mta += dmta * dwa
+                mtb += dmtb * dwb
                 break
             if it >= 3 and err < NEWTON_STALL and err > 0.5 * err_prev:
                 break
@@ -1236,13 +1283,13 @@ def _newton_pair_block(c, n, nk, rem0, every, h, state, out, model, ns):
         tha1 = tha + hh * (wa + wa1)
         thb1 = thb + hh * (wbb + wb1)
         if bf[ia, B_HAS_CRANK] == 0.0:
-            aca = (r1a + efa / h) * bf[ia, B_INV_A]
+            aca = (r1a + efa * invh) * bf[ia, B_INV_A]
         else:
-            aca = (r1a + efa / h) / (ina + crank_inertia(bf, ia, tha1) + eza)
+            aca = (r1a + efa * invh) / (ina + crank_inertia(bf, ia, tha1) + eza)
         if bf[ib, B_HAS_CRANK] == 0.0:
-            acb = (r1b + efb / h) * bf[ib, B_INV_A]
+            acb = (r1b + efb * invh) * bf[ib, B_INV_A]
         else:
-            acb = (r1b + efb / h) / (inb + crank_inertia(bf, ib, thb1) + ezb)
+            acb = (r1b + efb * invh) / (inb + crank_inertia(bf, ib, thb1) + ezb)
         tha = tha1
         thb = thb1
         wa = wa1
@@ -1412,11 +1459,43 @@ def _cluster_block(c, n, nk, rem0, every, h, state, out, model, ns):
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _shaft_sample(j, slot, h, wav, sf, si):
-    """(mid-span torque [N m], stored energy [J]) of shaft j when step n is in ring slot.
+def _shaft_energy(j, slot, h, wav, sf, si):
+    """Stored energy [J] of shaft j when step n is in ring slot: Z * int_0^tau (u^2 + v^2)
+    ds over the delay lines (trapezoid over the samples n, n-1, .., n-mm, then the
+    fractional end; the sum in four interleaved partial sums)."""
+    bl = si[j, SH_LEN]
+    uo = si[j, SH_UOFF] + slot + bl  # the mirrored copy: mm + 1 samples back never wrap
+    vo = si[j, SH_VOFF] + slot + bl
+    d = sf[j, SH_DELAY]
+    mm = int(math.floor(d))
+    a0 = 0.0
+    a1 = 0.0
+    a2 = 0.0
+    a3 = 0.0
+    q = 0
+    while q + 4 <= mm + 1:
+        a0 += wav[uo - q] ** 2 + wav[vo - q] ** 2
+        a1 += wav[uo - q - 1] ** 2 + wav[vo - q - 1] ** 2
+        a2 += wav[uo - q - 2] ** 2 + wav[vo - q - 2] ** 2
+        a3 += wav[uo - q - 3] ** 2 + wav[vo - q - 3] ** 2
+        q += 4
+    while q <= mm:
+        a0 += wav[uo - q] ** 2 + wav[vo - q] ** 2
+        q += 1
+    first = wav[uo] ** 2 + wav[vo] ** 2
+    last = wav[uo - mm] ** 2 + wav[vo - mm] ** 2
+    sacc = ((a0 + a1) + (a2 + a3)) - 0.5 * (first + last)
+    frac = d - mm
+    if frac > 0.0:
+        ue = frac * wav[uo - mm - 1] + (1.0 - frac) * wav[uo - mm]
+        ve = frac * wav[vo - mm - 1] + (1.0 - frac) * wav[vo - mm]
+        sacc += 0.5 * frac * (last + ue * ue + ve * ve)
+    return sf[j, SH_Z] * h * sacc
 
-    Stored energy: Z * int_0^tau (u^2 + v^2) ds over the delay lines (trapezoid over the
-    samples n, n-1, .., n-mm, then the fractional end)."""
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _shaft_sample(j, slot, h, wav, sf, si):
+    """(mid-span torque [N m], stored energy [J]) of shaft j when step n is in ring slot."""
     bl = si[j, SH_LEN]
     uo = si[j, SH_UOFF]
     vo = si[j, SH_VOFF]
@@ -1428,28 +1507,14 @@ def _shaft_sample(j, slot, h, wav, sf, si):
     c1 = sf[j, SH_MID_C1]
     torque = z * (c0 * wav[uo + p0] + c1 * wav[uo + p0 + 1]
                   - c0 * wav[vo + p0] - c1 * wav[vo + p0 + 1])
-    d = sf[j, SH_DELAY]
-    mm = int(math.floor(d))
-    p = slot + bl  # the mirrored copy: mm + 1 samples back never wrap
-    a_prev = wav[uo + p] ** 2 + wav[vo + p] ** 2
-    sacc = 0.0
-    for q in range(mm):
-        p -= 1
-        a1 = wav[uo + p] ** 2 + wav[vo + p] ** 2
-        sacc += 0.5 * (a_prev + a1)
-        a_prev = a1
-    frac = d - mm
-    if frac > 0.0:
-        ue = frac * wav[uo + p - 1] + (1.0 - frac) * wav[uo + p]
-        ve = frac * wav[vo + p - 1] + (1.0 - frac) * wav[vo + p]
-        sacc += 0.5 * frac * (a_prev + ue * ue + ve * ve)
-    return torque, z * sacc * h
+    return torque, _shaft_energy(j, slot, h, wav, sf, si)
 
 
-@njit(cache=True, inline="always", error_model="numpy")
-def _shaft_block(n, nk, rem0, every, h, wav, eslot, st, out, sf, si):
+@njit(cache=True, error_model="numpy", _nrt=False, nogil=True)
+def _shaft_block(n, nk, rem0, every, o0, h, wav, eslot, st, out, sf, si):
     """The shafts' mid-span torque statistics and output samples for steps n+1 .. n+nk
-    (every cluster has reached n + nk: the rings hold those steps)."""
+    (every cluster has reached n + nk: the rings hold those steps; o0: index of the
+    block's first output sample, rem0 steps into the block)."""
     o_body, o_sht, o_shw, o_elf, o_elct, o_env, o_energy = out
     for j in range(sf.shape[0]):
         bl = si[j, SH_LEN]
@@ -1461,8 +1526,8 @@ def _shaft_block(n, nk, rem0, every, h, wav, eslot, st, out, sf, si):
         vo = si[j, SH_VOFF]
         z = sf[j, SH_Z]
         mk = si[j, SH_MID_K]
-        c0 = sf[j, SH_MID_C0]
-        c1 = sf[j, SH_MID_C1]
+        zc0 = z * sf[j, SH_MID_C0]
+        zc1 = z * sf[j, SH_MID_C1]
         s_sum = st[j, ST_SUM]
         s_sq = st[j, ST_SQ]
         s_lo = st[j, ST_LO]
@@ -1475,28 +1540,24 @@ def _shaft_block(n, nk, rem0, every, h, wav, eslot, st, out, sf, si):
         if p0 < 0:
             p0 += bl
         rem = rem0
+        o = o0
         for k in range(nk):
             q = p0 + k
-            x = z * (c0 * wav[uo + q] + c1 * wav[uo + q + 1]
-                     - c0 * wav[vo + q] - c1 * wav[vo + q + 1])
+            x = zc0 * (wav[uo + q] - wav[vo + q]) + zc1 * (wav[uo + q + 1] - wav[vo + q + 1])
             s_sum += x
             s_sq += x * x
-            if x > s_hi:
-                s_hi = x
-            if x < s_lo:
-                s_lo = x
+            s_hi = max(s_hi, x)
+            s_lo = min(s_lo, x)
             rem -= 1
             if rem == 0:
                 rem = every
-                o = (n + k + 1) // every
                 sk = slot + k
                 if sk >= bl:
                     sk -= bl
                 o_sht[o, j] = x
                 o_shw[o, j, 0] = wav[uo + sk]
                 o_shw[o, j, 1] = wav[vo + sk]
-                _, e = _shaft_sample(j, sk, h, wav, sf, si)
-                o_energy[o, 2] += e
+                o_energy[o, 2] += _shaft_energy(j, sk, h, wav, sf, si)
                 o_env[o, j, 0] = s_lo
                 o_env[o, j, 1] = s_hi
                 if s_hi > st[j, ST_MAX]:
@@ -1505,6 +1566,7 @@ def _shaft_block(n, nk, rem0, every, h, wav, eslot, st, out, sf, si):
                     st[j, ST_MIN] = s_lo
                 s_lo = np.inf
                 s_hi = -np.inf
+                o += 1
         st[j, ST_SUM] = s_sum
         st[j, ST_SQ] = s_sq
         st[j, ST_LO] = s_lo
@@ -1537,10 +1599,15 @@ def advance(target_step, dt, every, block, istate, state, out, model):
             scr[i, W_OLD] = 0.0
     status = OK
     nb = bs.shape[0]
+    any_eta = False
+    for p in range(eni.shape[0]):
+        if enf[p, EN_EZ] != 0.0:
+            any_eta = True
+    rem0 = every - n % every  # steps to the next output sample
+    o0 = (n + rem0) // every  # its index
     while n < target_step:
         nk = min(block, target_step - n)
-        rem0 = every - n % every
-        _block_arrivals(nk, wav, es, eslot, eni, enf, winb, zwb, etb, nb)
+        _block_arrivals(nk, wav, es, eslot, eni, enf, winb, zwb, etb, nb, any_eta)
         for c in range(ncl):
             status, ev, fail = _cluster_block(c, n, nk, rem0, every, h, state, out, model, ns)
             evals += ev
@@ -1550,9 +1617,14 @@ def advance(target_step, dt, every, block, istate, state, out, model):
                 istate[I_EVALS] = evals
                 istate[I_FAIL_STEP] = fail
                 return status
-        _block_departures(nk, rem0, every, n, h, wav, es, eslot, eni, winb, wb, out[2])
-        _shaft_block(n, nk, rem0, every, h, wav, eslot, st, out, sf, si)
+        _block_departures(nk, rem0, every, o0, h, wav, es, eslot, eni, winb, wb, out[2])
+        _shaft_block(n, nk, rem0, every, o0, h, wav, eslot, st, out, sf, si)
         n += nk
+        if nk >= rem0:  # output samples in this block
+            o0 += 1 + (nk - rem0) // every
+            rem0 = every - (nk - rem0) % every
+        else:
+            rem0 -= nk
     for s in range(st.shape[0]):
         _fold(st, s, False)
     istate[I_STEP] = n
