@@ -523,30 +523,34 @@ def _block_arrivals(nk, wav, es, eslot, eni, enf, winb, zwb, etb, nb, any_eta):
         c1 = enf[p, EN_C1]
         c2 = enf[p, EN_C2]
         c3 = enf[p, EN_C3]
+        # 1-D views indexed by range variables: no negative-index fix-ups in the loops
+        src = wav[i0:i0 + nk + 3]
+        wi = winb[p]
         for k in range(nk):
-            x = i0 + k
-            winb[p, k] = c0 * wav[x] + c1 * wav[x + 1] + c2 * wav[x + 2] + c3 * wav[x + 3]
+            wi[k] = c0 * src[k] + c1 * src[k + 1] + c2 * src[k + 2] + c3 * src[k + 3]
         i = eni[p, EN_LOCAL]
         if i < nb:  # a free body
             z2 = 2.0 * enf[p, EN_Z]
             first = p == 0 or eni[p - 1, EN_LOCAL] != i
+            zi = zwb[i]
             if first:
                 for k in range(nk):
-                    zwb[i, k] = z2 * winb[p, k]
+                    zi[k] = z2 * wi[k]
             else:
                 for k in range(nk):
-                    zwb[i, k] += z2 * winb[p, k]
+                    zi[k] += z2 * wi[k]
             if any_eta:
                 ez2 = 2.0 * enf[p, EN_EZ]
-                d0 = ez2 * (winb[p, 0] - es[p, ES_WIN])
+                ti_ = etb[i]
+                d0 = ez2 * (wi[0] - es[p, ES_WIN])
                 if first:
-                    etb[i, 0] = d0
+                    ti_[0] = d0
                     for k in range(1, nk):
-                        etb[i, k] = ez2 * (winb[p, k] - winb[p, k - 1])
+                        ti_[k] = ez2 * (wi[k] - wi[k - 1])
                 else:
-                    etb[i, 0] += d0
+                    ti_[0] += d0
                     for k in range(1, nk):
-                        etb[i, k] += ez2 * (winb[p, k] - winb[p, k - 1])
+                        ti_[k] += ez2 * (wi[k] - wi[k - 1])
 
 
 @njit(cache=True, error_model="numpy", _nrt=False, nogil=True)
@@ -563,20 +567,25 @@ def _block_departures(nk, rem0, every, o0, h, wav, es, eslot, eni, winb, wb, o_s
         j = eni[p, EN_SHAFT]
         col = 2 + eni[p, EN_SIDE]
         slot = eslot[p]
-        prev = wav[wr + slot]
+        # 1-D views; the ring index unsigned (no negative-index fix-ups in the loop)
+        ring = wav[wr:wr + 2 * bl]
+        wbi = wb[i]
+        wi = winb[p]
+        ubl = np.uint64(bl)
+        prev = ring[slot]
         integ = es[p, ES_INT]
         rem = rem0
         o = o0
-        s1 = slot + 1
+        s1 = np.uint64(slot + 1)
         for k in range(nk):
-            out = wb[i, k] - winb[p, k]
+            out = wbi[k] - wi[k]
             integ += hh * (prev + out)
             prev = out
-            s = s1 + k
-            if s >= bl:
-                s -= bl
-            wav[wr + s] = out
-            wav[wr + s + bl] = out
+            s = s1 + np.uint64(k)
+            if s >= ubl:
+                s -= ubl
+            ring[s] = out
+            ring[s + ubl] = out
             rem -= 1
             if rem == 0:
                 rem = every
@@ -832,10 +841,14 @@ def _simple_block(c, n, nk, rem0, every, h, bs, scr, acc, zwb, etb, wb, linv, ou
     damp = acc[c, A_DAMP_BODY]
     eta = acc[c, A_ETA]
     rem = rem0
+    oc = (n + rem0) // every  # index of the next output sample
     zw_prev = scr[i, W_ZW2]  # the forcing of the step before (kept between blocks)
+    zw_i = zwb[i]  # 1-D rows: no index fix-ups in the loop
+    et_i = etb[i]  # 1-D rows: no index fix-ups in the loop
+    wb_i = wb[i]  # 1-D rows: no index fix-ups in the loop
     for k in range(nk):
-        zw = zwb[i, k]
-        ef = etb[i, k]
+        zw = zw_i[k]
+        ef = et_i[k]
         if n + k == 0:  # R at t = 0 comes from initialize()
             w1 = (a * w + ef + hh * (r + mt + zw)) * inv
         else:
@@ -847,13 +860,14 @@ def _simple_block(c, n, nk, rem0, every, h, bs, scr, acc, zwb, etb, wb, linv, ou
         eta -= 0.5 * (w + w1) * (etaz * (w1 - w) - ef)
         th += hh * (w + w1)
         ac = (r + ef * invh) * inv_a
-        wb[i, k] = w1
+        wb_i[k] = w1
         w = w1
         mlast = mt
         rem -= 1
         if rem == 0:
             rem = every
-            o = (n + k + 1) // every
+            o = oc
+            oc += 1
             o_body[o, i, 0] = th
             o_body[o, i, 1] = w
             o_body[o, i, 2] = ac
@@ -937,11 +951,18 @@ def _pair_block(c, n, nk, rem0, every, h, bs, escr, st, acc, zwb, etb, wb, linv,
     fe = escr[e, X_FE]
     pd = pd_prev
     rem = rem0
+    oc = (n + rem0) // every  # index of the next output sample
+    zw_ia = zwb[ia]  # 1-D rows: no index fix-ups in the loop
+    et_ia = etb[ia]  # 1-D rows: no index fix-ups in the loop
+    wb_ia = wb[ia]  # 1-D rows: no index fix-ups in the loop
+    zw_ib = zwb[ib]  # 1-D rows: no index fix-ups in the loop
+    et_ib = etb[ib]  # 1-D rows: no index fix-ups in the loop
+    wb_ib = wb[ib]  # 1-D rows: no index fix-ups in the loop
     for k in range(nk):
-        zwa = zwb[ia, k]
-        zwo = zwb[ib, k]
-        efa = etb[ia, k]
-        efb = etb[ib, k]
+        zwa = zw_ia[k]
+        zwo = zw_ib[k]
+        efa = et_ia[k]
+        efb = et_ib[k]
         f0 = kk * (ga * (tha + hh * wa) - gb * (thb + hh * wbb))
         rhs_a = aa * wa + efa + hh * (ra + mta + zwa) - hh * ga * f0
         rhs_b = ab * wbb + efb + hh * (rb + mtb + zwo) + hh * gb * f0
@@ -970,8 +991,8 @@ def _pair_block(c, n, nk, rem0, every, h, bs, escr, st, acc, zwb, etb, wb, linv,
             s_hi = x
         if x < s_lo:
             s_lo = x
-        wb[ia, k] = wa1
-        wb[ib, k] = wb1
+        wb_ia[k] = wa1
+        wb_ib[k] = wb1
         wa = wa1
         wbb = wb1
         ma = mta
@@ -979,7 +1000,8 @@ def _pair_block(c, n, nk, rem0, every, h, bs, escr, st, acc, zwb, etb, wb, linv,
         rem -= 1
         if rem == 0:
             rem = every
-            q = (n + k + 1) // every
+            q = oc
+            oc += 1
             o_body[q, ia, 0] = tha
             o_body[q, ia, 1] = wa
             o_body[q, ia, 2] = aca
@@ -1072,13 +1094,17 @@ def _newton_single_block(c, n, nk, rem0, every, h, state, out, model):
     eta = acc[c, A_ETA]
     evals = 0
     rem = rem0
+    oc = (n + rem0) // every  # index of the next output sample
     # a crank's R carried to first order would miss its I'' term: no early acceptance
     smooth = bf[i, B_HAS_CRANK] == 0.0
+    zw_i = zwb[i]  # 1-D rows: no index fix-ups in the loop
+    et_i = etb[i]  # 1-D rows: no index fix-ups in the loop
+    wb_i = wb[i]  # 1-D rows: no index fix-ups in the loop
     for k in range(nk):
         s = n + k
         _torque_time(c, (s + 1) * h, bi, tf, ti, tab, tqs, btq, cl, cb_idx)
-        zw = zwb[i, k]
-        ef = etb[i, k]
+        zw = zw_i[k]
+        ef = et_i[k]
         w1 = w + h * ac
         it = 0
         err_prev = np.inf
@@ -1114,11 +1140,12 @@ def _newton_single_block(c, n, nk, rem0, every, h, state, out, model):
         w = w1
         r = r1
         mlast = mt
-        wb[i, k] = w
+        wb_i[k] = w
         rem -= 1
         if rem == 0:
             rem = every
-            o = (s + 1) // every
+            o = oc
+            oc += 1
             o_body[o, i, 0] = th
             o_body[o, i, 1] = w
             o_body[o, i, 2] = ac
@@ -1206,13 +1233,20 @@ def _newton_pair_block(c, n, nk, rem0, every, h, state, out, model, ns):
     gaps = 0
     evals = 0
     rem = rem0
+    oc = (n + rem0) // every  # index of the next output sample
+    zw_ia = zwb[ia]  # 1-D rows: no index fix-ups in the loop
+    et_ia = etb[ia]  # 1-D rows: no index fix-ups in the loop
+    wb_ia = wb[ia]  # 1-D rows: no index fix-ups in the loop
+    zw_ib = zwb[ib]  # 1-D rows: no index fix-ups in the loop
+    et_ib = etb[ib]  # 1-D rows: no index fix-ups in the loop
+    wb_ib = wb[ib]  # 1-D rows: no index fix-ups in the loop
     for k in range(nk):
         s = n + k
         _torque_time(c, (s + 1) * h, bi, tf, ti, tab, tqs, btq, cl, cb_idx)
-        zwa = zwb[ia, k]
-        zwo = zwb[ib, k]
-        efa = etb[ia, k]
-        efb = etb[ib, k]
+        zwa = zw_ia[k]
+        zwo = zw_ib[k]
+        efa = et_ia[k]
+        efb = et_ib[k]
         wa1 = wa + h * aca
         wb1 = wbb + h * acb
         if mesh:  # the mesh angle's sin and cos at the predictor, once per step
@@ -1298,8 +1332,8 @@ def _newton_pair_block(c, n, nk, rem0, every, h, state, out, model, ns):
         rb = r1b
         ma = mta
         mb = mtb
-        wb[ia, k] = wa
-        wb[ib, k] = wbb
+        wb_ia[k] = wa
+        wb_ib[k] = wbb
         # element (as _after_elements)
         dele += hh * (pd_prev + pd)
         par += hh * (dv_prev + dv)
@@ -1321,7 +1355,8 @@ def _newton_pair_block(c, n, nk, rem0, every, h, state, out, model, ns):
         rem -= 1
         if rem == 0:
             rem = every
-            q = (s + 1) // every
+            q = oc
+            oc += 1
             o_body[q, ia, 0] = tha
             o_body[q, ia, 1] = wa
             o_body[q, ia, 2] = aca
@@ -1541,9 +1576,10 @@ def _shaft_block(n, nk, rem0, every, o0, h, wav, eslot, st, out, sf, si):
             p0 += bl
         rem = rem0
         o = o0
+        u = wav[uo + p0:uo + p0 + nk + 1]  # 1-D views indexed by the range variable
+        v = wav[vo + p0:vo + p0 + nk + 1]
         for k in range(nk):
-            q = p0 + k
-            x = zc0 * (wav[uo + q] - wav[vo + q]) + zc1 * (wav[uo + q + 1] - wav[vo + q + 1])
+            x = zc0 * (u[k] - v[k]) + zc1 * (u[k + 1] - v[k + 1])
             s_sum += x
             s_sq += x * x
             s_hi = max(s_hi, x)
