@@ -11,8 +11,9 @@
   along their length and coloured by shear stress: one ``batched_wxyzs`` array per frame;
 * gear wheels are drawn with their tooth counts, the tooth gap = the backlash times the
   amplification (so teeth part and hit in the animation exactly when the amplified angles
-  say so); a small ball on the pitch point shows the contact state (green drive flank,
-  orange coast flank, red in the gap);
+  say so); all wheels are two batched meshes (discs; teeth: one instance of a unit tooth
+  per tooth, posed from its wheel's angle every frame); a small ball on the pitch point
+  shows the contact state (green drive flank, orange coast flank, red in the gap);
 * couplings, springs and joints are short static connectors; a fixed body is a grey block.
 
 Clicking an element calls ``on_pick(name, client)`` (bodies through their meshes, shafts
@@ -176,7 +177,8 @@ def merge(*parts: tuple[np.ndarray, np.ndarray]) -> tuple[np.ndarray, np.ndarray
 def gear_outline(wheel: geometry.WheelGeom, clearance: float = 0.0) -> np.ndarray:
     """(y, z) outline of a toothed wheel: trapezoidal teeth (20 deg flanks), a tooth
     centred at ``wheel.phase``, each tooth thinned by clearance / 2 at the pitch circle.
-    Four points a tooth (the root between two teeth is a straight chord)."""
+    Four points a tooth (the root between two teeth is a straight chord). The reference
+    the tooth instances (:func:`tooth_instances`) are tested against."""
     z, rp, ra, rf = wheel.teeth, wheel.pitch_radius, wheel.tip_radius, wheel.root_radius
     pitch = 2 * math.pi / z
     t_pitch = max(math.pi * rp / z - clearance / 2, 0.15 * math.pi * rp / z)  # arc at rp
@@ -194,24 +196,78 @@ def gear_outline(wheel: geometry.WheelGeom, clearance: float = 0.0) -> np.ndarra
     return np.array(pts)
 
 
-def extrude(outline: np.ndarray, x0: float, x1: float) -> tuple[np.ndarray, np.ndarray]:
-    """A prism from a star-shaped (about the origin) outline, between x0 and x1."""
-    n = len(outline)
-    v = np.concatenate([
-        np.column_stack([np.full(n, x0), outline]), np.column_stack([np.full(n, x1), outline]),
-        [[x0, 0.0, 0.0], [x1, 0.0, 0.0]]])
-    f = []
-    for i in range(n):
-        j = (i + 1) % n
-        f += [(i, j, n + j), (i, n + j, n + i), (2 * n, j, i), (2 * n + 1, n + i, n + j)]
-    return v.astype(np.float32), np.array(f, dtype=np.uint32)
+TOOTH_DEPTH = 0.5
+"""How far [modules] the unit tooth reaches below the root circle, into its wheel's disc
+(so no gap shows between a tooth and the disc's polygon)."""
+WHEEL_SIDES = 48
+"""Sides of a wheel's disc (its rim is the root circle between the teeth)."""
+DRIVING_GEAR_COLOR = (200, 185, 110)
+"""The driving ("from") wheel of a mesh, lighter than the driven one (KIND_COLORS)."""
 
 
-def wheel_mesh(wheel: geometry.WheelGeom, offset: np.ndarray, clearance: float
-               ) -> tuple[np.ndarray, np.ndarray]:
-    """The toothed wheel in its body's frame (offset = wheel centre - body centre)."""
-    v, f = extrude(gear_outline(wheel, clearance), -wheel.face_width / 2, wheel.face_width / 2)
-    return (v + offset.astype(np.float32)), f
+def unit_tooth(depth: float = TOOTH_DEPTH) -> tuple[np.ndarray, np.ndarray]:
+    """One tooth in units of the module, scaled per instance: x axial (-0.5..0.5: x the
+    face width), y radial from the pitch circle (-1.25 - depth .. 1: the root circle at
+    -1.25, the tip at +1, as :func:`geometry` sizes a wheel), z tangential; half
+    thickness pi / 4 - y tan(20 deg) (the pitch thickness pi m / 2 and the 20 deg flanks
+    of :func:`gear_outline`); z scaled by the thinning factor (see :func:`tooth_instances`).
+    A closed trapezoid prism (8 vertices, 12 triangles), outward faces."""
+    tan = math.tan(geometry.PRESSURE_ANGLE)
+    y0, y1 = -1.25 - depth, 1.0
+    h0, h1 = math.pi / 4 - y0 * tan, math.pi / 4 - y1 * tan
+    v = np.array([(x, y, s * h) for x in (-0.5, 0.5) for y, h in ((y0, h0), (y1, h1))
+                  for s in (-1.0, 1.0)], dtype=np.float32)
+    # vertex index = 4 * (x > 0) + 2 * (tip) + (z > 0)
+    f = np.array([(0, 3, 2), (0, 1, 3),      # x = -0.5 face
+                  (4, 7, 5), (4, 6, 7),      # x = +0.5
+                  (2, 7, 6), (2, 3, 7),      # tip
+                  (0, 5, 1), (0, 4, 5),      # base (hidden in the disc)
+                  (0, 6, 4), (0, 2, 6),      # flank z < 0
+                  (1, 7, 3), (1, 5, 7)],     # flank z > 0
+                 dtype=np.uint32)
+    return v, f
+
+
+def tooth_thinning(wheel: geometry.WheelGeom, clearance: float) -> float:
+    """Tangential scale of a wheel's teeth: the drawn pitch thickness (thinned by
+    clearance / 2, at least 15 %, as in :func:`gear_outline`) over the nominal pi m / 2."""
+    nominal = math.pi * wheel.pitch_radius / wheel.teeth
+    return max(nominal - clearance / 2, 0.15 * nominal) / nominal
+
+
+def tooth_instances(wheels: list[tuple[geometry.WheelGeom, float]]) -> dict[str, np.ndarray]:
+    """Every tooth of the wheels [(wheel, clearance)] as an instance of :func:`unit_tooth`:
+    arrays over the teeth of ``wheel`` (index into `wheels`), ``angle`` (of the tooth
+    centre at zero body angle: the wheel's phase + k 2 pi / z), ``centre`` and ``radius``
+    (its wheel's centre and pitch radius) and ``scale`` (face width, module, module x
+    :func:`tooth_thinning`). Pose them with :func:`tooth_poses`."""
+    idx, ang, centre, radius, scale = [], [], [], [], []
+    for i, (w, clearance) in enumerate(wheels):
+        z = w.teeth
+        m = w.module
+        idx.append(np.full(z, i))
+        ang.append(w.phase + 2 * math.pi * np.arange(z) / z)
+        centre.append(np.tile(np.asarray(w.centre, float), (z, 1)))
+        radius.append(np.full(z, w.pitch_radius))
+        scale.append(np.tile((w.face_width, m, m * tooth_thinning(w, clearance)), (z, 1)))
+    if not idx:
+        e = np.zeros((0, 3))
+        return {"wheel": np.zeros(0, int), "angle": np.zeros(0), "centre": e,
+                "radius": np.zeros(0), "scale": e}
+    return {"wheel": np.concatenate(idx), "angle": np.concatenate(ang),
+            "centre": np.concatenate(centre), "radius": np.concatenate(radius),
+            "scale": np.concatenate(scale)}
+
+
+def tooth_poses(teeth: dict[str, np.ndarray], wheel_angles: np.ndarray
+                ) -> tuple[np.ndarray, np.ndarray]:
+    """(wxyz (N, 4), positions (N, 3)) of the tooth instances with wheel i turned by
+    ``wheel_angles[i]`` [rad] about +x: each tooth sits on its pitch point, its local y
+    radial."""
+    a = teeth["angle"] + np.asarray(wheel_angles, float)[teeth["wheel"]]
+    r = teeth["radius"]
+    pos = teeth["centre"] + np.stack([np.zeros_like(a), r * np.cos(a), r * np.sin(a)], 1)
+    return qx(a), pos
 
 
 def qx(angles: np.ndarray | float) -> np.ndarray:
@@ -390,7 +446,12 @@ class DrivelineScene:
         self._pins: Any = None
         self._drawn_marks: np.ndarray | None = None
         self._body_index: dict[str, int] = {}
-        self._wheel_nodes: dict[str, list[Any]] = {}
+        self._wheel_disc: Any = None
+        self._tooth_mesh: Any = None
+        self._teeth: dict[str, np.ndarray] = {}
+        self._wheel_body: list[str] = []
+        """Body of each toothed wheel (the order of the wheel and tooth instances)."""
+        self._wheel_drawn: np.ndarray | None = None
         self._labels: list[Any] = []
         self._contact_mesh: Any = None
         self._contact_state: dict[str, int] = {}
@@ -448,7 +509,8 @@ class DrivelineScene:
             self._drawn.clear()
             self._drums = self._marks = self._pins = None
             self._drawn_marks = None
-            self._wheel_nodes.clear()
+            self._wheel_disc = self._tooth_mesh = None
+            self._wheel_drawn = None
             self._labels.clear()
             self._contact_state.clear()
             self._selection = None
@@ -537,10 +599,10 @@ class DrivelineScene:
                 h = self._mesh(f"/driveline/fixed/{b.name}", v, f, color=KIND_COLORS["fixed"],
                                position=b.position)
                 self._clickable(h, b.name)
-            elif b.kind == "gear":
+            elif b.kind == "gear":  # a node (its pose is read by the tests), no mesh
                 self._bodies[b.name] = sc.add_frame(f"/driveline/bodies/{b.name}",
                                                     show_axes=False, position=b.position)
-                self._add_wheels(b)
+        self._add_wheels(lay)
         if self._round:
             bs = [lay.bodies[n] for n in self._round]
             v, f = cylinder(1.0, 1.0, DRUM_SIDES)
@@ -589,21 +651,43 @@ class DrivelineScene:
         kw.setdefault("receive_shadow", False)
         return self._scene.add_mesh_simple(name, v, f, **kw)
 
-    def _add_wheels(self, b: geometry.BodyGeom) -> None:
-        sc = self._scene
-        nodes = []
-        for g in self.layout.gears.values():
-            for side, w in (("from", g.wheel_from), ("to", g.wheel_to)):
-                if w.body != b.name:
-                    continue
-                clearance = self._clearance(g)
-                v, f = wheel_mesh(w, np.asarray(w.centre) - b.position, clearance)
-                h = self._mesh(f"/driveline/bodies/{b.name}/wheel_{g.name}", v, f,
-                                       color=KIND_COLORS["gear"] if side == "to" else (200, 185, 110),
-                                       flat_shading=True)
-                self._clickable(h, b.name)
-                nodes.append(h)
-        self._wheel_nodes[b.name] = nodes
+    def _wheels(self) -> list[tuple[geometry.WheelGeom, float, bool]]:
+        """Every toothed wheel: (wheel, drawn clearance, driving), in gear-mesh order."""
+        return [(w, self._clearance(g), side == "from") for g in self.layout.gears.values()
+                for side, w in (("from", g.wheel_from), ("to", g.wheel_to))]
+
+    def _add_wheels(self, lay: geometry.Layout) -> None:
+        """All toothed wheels in two draw calls: their discs (root circle, face width) as
+        instances of one unit cylinder, all their teeth as instances of one unit tooth
+        (:func:`tooth_instances`). In software WebGL a draw call costs ~2 ms of the
+        page's frame whatever it draws: one mesh per wheel cost the car ~12 ms."""
+        self._wheel_disc = self._tooth_mesh = None
+        self._wheel_drawn = None
+        wheels = self._wheels()
+        if not wheels:
+            return
+        self._wheel_body = [w.body for w, _, _ in wheels]
+        colors = [DRIVING_GEAR_COLOR if driving else KIND_COLORS["gear"]
+                  for _, _, driving in wheels]
+        v, f = cylinder(1.0, 1.0, WHEEL_SIDES)
+        self._wheel_disc = self._scene.add_batched_meshes_simple(
+            "/driveline/wheels", v, f,
+            batched_wxyzs=np.tile((1.0, 0.0, 0.0, 0.0), (len(wheels), 1)),
+            batched_positions=np.array([w.centre for w, _, _ in wheels]),
+            batched_scales=np.array([(w.face_width, w.root_radius, w.root_radius)
+                                     for w, _, _ in wheels]),
+            batched_colors=linear_rgb(colors), lod="off", flat_shading=True,
+            cast_shadow=False, receive_shadow=False)
+        self._teeth = tooth_instances([(w, c) for w, c, _ in wheels])
+        q, pos = tooth_poses(self._teeth, np.zeros(len(wheels)))
+        tv, tf = unit_tooth()
+        self._tooth_mesh = self._scene.add_batched_meshes_simple(
+            "/driveline/teeth", tv, tf, batched_wxyzs=q, batched_positions=pos,
+            batched_scales=self._teeth["scale"],
+            batched_colors=linear_rgb(colors)[self._teeth["wheel"]], lod="off",
+            flat_shading=True, cast_shadow=False, receive_shadow=False)
+        for h in (self._wheel_disc, self._tooth_mesh):
+            h.on_click(self._ray_pick)
 
     def _clearance(self, g: geometry.GearGeom) -> float:
         """Tooth clearance drawn at the pitch circle: backlash x amplification (capped)."""
@@ -620,9 +704,9 @@ class DrivelineScene:
             self._clearance_amp = amplification
             if old > 0 and amplification > 0 and abs(math.log(amplification / old)) < 0.05:
                 return
-            for b in self.layout.bodies.values():
-                if b.kind == "gear":
-                    self._add_wheels(b)
+            if self._tooth_mesh is not None:  # the teeth's thinning only
+                self._teeth = tooth_instances([(w, c) for w, c, _ in self._wheels()])
+                self._tooth_mesh.batched_scales = self._teeth["scale"]
 
     def _add_shafts(self, lay: geometry.Layout) -> None:
         sc = self._scene
@@ -846,6 +930,13 @@ class DrivelineScene:
                 if abs(a - self._drawn.get(name, math.inf)) > 2e-4:  # else nothing to send
                     self._drawn[name] = a
                     self._bodies[name].wxyz = (math.cos(a / 2), math.sin(a / 2), 0.0, 0.0)
+            if self._tooth_mesh is not None:
+                wa = np.array([drawn[n] for n in self._wheel_body])
+                if self._wheel_drawn is None or np.max(np.abs(wa - self._wheel_drawn)) > 2e-4:
+                    self._wheel_drawn = wa
+                    q, pos = tooth_poses(self._teeth, wa)
+                    self._tooth_mesh.batched_wxyzs = q
+                    self._tooth_mesh.batched_positions = pos
             marks = [drawn[n] for n in (*self._round, *self._geared)]
             if marks and (self._drawn_marks is None
                           or np.max(np.abs(np.subtract(marks, self._drawn_marks))) > 2e-4):

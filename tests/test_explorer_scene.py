@@ -4,6 +4,7 @@ server (no page) for what it puts in the scene."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from pathlib import Path
 
@@ -178,12 +179,15 @@ def test_scene_draws_the_car_in_few_meshes() -> None:
               if m in ("add_mesh_simple", "add_batched_meshes_simple", "add_icosphere")]
     batched = {n for m, n in meshes if m == "add_batched_meshes_simple"}
     assert batched == {"/driveline/drums", "/driveline/marks", "/driveline/pins",
-                       "/driveline/shafts", "/driveline/shaft_stripes", "/driveline/contacts"}
-    wheels = [n for m, n in meshes if "/wheel_" in n]
-    assert len(wheels) == 2 * len(d.gears)
+                       "/driveline/shafts", "/driveline/shaft_stripes", "/driveline/contacts",
+                       "/driveline/wheels", "/driveline/teeth"}
     # in software WebGL every draw call costs ~2 ms of the page's frame: one mesh per
-    # batched kind, per wheel and per connector, nothing per body, shaft or gear mesh
-    assert len(meshes) == len(batched) + len(wheels) + len(d.couplings) + len(d.springs)
+    # batched kind and per connector, nothing per body, shaft, wheel or gear mesh
+    assert len(meshes) == len(batched) + len(d.couplings) + len(d.springs)
+    kw = {n: k for m, n, k in fake.calls}
+    assert len(kw["/driveline/wheels"]["batched_wxyzs"]) == 2 * len(d.gears)
+    assert len(kw["/driveline/teeth"]["batched_wxyzs"]) == sum(
+        w.teeth for g in sc.layout.gears.values() for w in (g.wheel_from, g.wheel_to))
     for b in d.bodies:  # every body has a pose in the page
         node, index = sc.body_pose_ref(b.name)
         assert (index is None) == (node == f"/driveline/bodies/{b.name}")
@@ -258,3 +262,99 @@ def test_contact_colours_follow_the_gear_states() -> None:
     sc._apply(np.zeros(n), {}, None, {"mesh1": 0.0, "mesh2": -1.0})
     assert h.batched_colors.tolist() == S.linear_rgb(
         [S.CONTACT_COLORS[0], S.CONTACT_COLORS[-1]]).tolist()
+
+
+def _tooth_vertices(teeth: dict, angles: np.ndarray) -> np.ndarray:
+    """World vertices (teeth, 8, 3) of the tooth instances posed at `angles` (per wheel)."""
+    v, _ = S.unit_tooth()
+    q, pos = S.tooth_poses(teeth, angles)
+    out = []
+    for qi, p, sc in zip(q, pos, teeth["scale"]):
+        w, x = qi[0], qi[1]
+        c, s = w * w - x * x, 2 * w * x  # rotation by 2 atan2(x, w) about +x
+        loc = v * sc
+        out.append(p + np.stack([loc[:, 0], c * loc[:, 1] - s * loc[:, 2],
+                                 s * loc[:, 1] + c * loc[:, 2]], 1))
+    return np.array(out)
+
+
+def test_unit_tooth_is_a_closed_outward_prism() -> None:
+    v, f = S.unit_tooth()
+    assert v.shape == (8, 3) and f.shape == (12, 3)
+    edges = {tuple(sorted(e)) for tri in f for e in ((tri[0], tri[1]), (tri[1], tri[2]),
+                                                     (tri[2], tri[0]))}
+    assert len(edges) == 18  # closed: every edge of the hexahedron shared by two faces
+    centre = v.mean(axis=0)
+    for tri in f:  # convex: every face normal points away from the centre
+        a, b, c = v[tri]
+        assert np.dot(np.cross(b - a, c - a), (a + b + c) / 3 - centre) > 0
+
+
+@pytest.mark.parametrize("turn", [0.0, 0.7])
+def test_tooth_instances_reproduce_the_gear_outline(turn: float) -> None:
+    """Each wheel of the car and the locomotive gets exactly its tooth count, and the
+    instance transforms put every tooth where :func:`gear_outline` drew it (tip and root
+    corners, before and after turning the wheel by `turn`)."""
+    for preset in ("car.toml", "locomotive.toml"):
+        lay = G.layout(solver.load(Path(ASSETS[0]).parent / preset))
+        wheels = [(w, 0.3 * g.wheel_from.module if k else 0.0)
+                  for k, g in enumerate(lay.gears.values()) for w in (g.wheel_from, g.wheel_to)]
+        teeth = S.tooth_instances(wheels)
+        assert np.bincount(teeth["wheel"]).tolist() == [w.teeth for w, _ in wheels]
+        angles = np.array([turn * (i + 1) for i in range(len(wheels))])
+        verts = _tooth_vertices(teeth, angles)
+        for i, (w, clearance) in enumerate(wheels):
+            mine = verts[teeth["wheel"] == i]
+            turned = dataclasses.replace(w, phase=w.phase + angles[i])
+            old = S.gear_outline(turned, clearance).reshape(w.teeth, 4, 2)
+            m = w.module
+            rel = mine[:, :, 1:] - np.asarray(w.centre)[1:]
+            tip = rel[:, [2, 3]]  # vertices 2, 3: the tip at x = -0.5 (z -, z +)
+            # gear_outline puts the tip corners on the tip circle (polar), the unit tooth
+            # on a straight tip at the tip radius: they differ by r (1 - cos(half angle)),
+            # below 2 % of a module for these wheels (half angles < 0.2 rad). A thinned
+            # tooth is the unit tooth scaled tangentially by s: exact at the pitch circle
+            # (test below), its tip wider by (1 - s) tan(20 deg) m a side than the old
+            # one's (whose flanks stayed at 20 deg); that is allowed for, not more.
+            thin = S.tooth_thinning(w, clearance)
+            tol = 0.02 * m + (1 - thin) * math.tan(G.PRESSURE_ANGLE) * m
+            assert np.max(np.abs(tip - old[:, [1, 2]])) < tol
+            ax = mine[:, :, 0] - w.centre[0]
+            assert np.allclose(np.abs(ax), w.face_width / 2, rtol=1e-6)
+            # every tooth centred where gear_outline centred it (the tooth's own axis)
+            centre_ang = np.arctan2(old[:, 1:3, 1].mean(1), old[:, 1:3, 0].mean(1))
+            mine_ang = np.arctan2(rel[:, :, 1].mean(1), rel[:, :, 0].mean(1))
+            assert np.allclose(np.angle(np.exp(1j * (mine_ang - centre_ang))), 0.0, atol=1e-6)
+
+
+def test_tooth_thinning_by_the_drawn_clearance() -> None:
+    """The tangential scale thins a tooth's pitch thickness by clearance / 2 (as
+    gear_outline), at most to 15 %; the set_backlash_amplification re-sends the scales."""
+    lay = G.layout(solver.load(Path(ASSETS[0]).parent / "locomotive.toml"))
+    w = next(iter(lay.gears.values())).wheel_from
+    m, nominal = w.module, math.pi * w.module / 2
+    assert S.tooth_thinning(w, 0.0) == 1.0
+    for c in (0.1 * m, 0.5 * m):
+        s = S.tooth_thinning(w, c)
+        assert math.isclose(s * nominal, nominal - c / 2, rel_tol=1e-12)
+        teeth = S.tooth_instances([(w, c)])
+        v = _tooth_vertices(teeth, np.zeros(1))[0]
+        # the width at the pitch circle: halfway along the flank from base to tip
+        y0, y1 = -1.25 - S.TOOTH_DEPTH, 1.0
+        f = (0.0 - y0) / (y1 - y0)
+        width = np.linalg.norm((1 - f) * (v[1] - v[0]) + f * (v[3] - v[2]))
+        assert math.isclose(width, nominal - c / 2, rel_tol=1e-6)
+    assert S.tooth_thinning(w, 10 * m) == pytest.approx(0.15, rel=1e-12)
+    fake = _FakeScene()
+    sc = S.DrivelineScene(fake, server=None)
+    sc.show(solver.load(Path(ASSETS[0]).parent / "locomotive.toml"))
+    before = sc._teeth["scale"].copy()
+    sc.set_backlash_amplification(50.0)
+    after = sc._tooth_mesh.batched_scales
+    assert np.all(after[:, 2] < before[:, 2]) and np.array_equal(after[:, :2], before[:, :2])
+    n = len(sc.driveline.bodies)
+    sc._apply(np.full(n, 0.3), {}, None, None)  # the teeth turn with their bodies
+    q = sc._tooth_mesh.batched_wxyzs
+    signs = [sc.layout.bodies[b].sign for b in sc._wheel_body]
+    want = S.qx(sc._teeth["angle"] + 0.3 * np.array(signs)[sc._teeth["wheel"]])
+    assert np.allclose(q, want, atol=1e-12)
