@@ -14,7 +14,9 @@
   say so); all wheels are two batched meshes (discs; teeth: one instance of a unit tooth
   per tooth, posed from its wheel's angle every frame); a small ball on the pitch point
   shows the contact state (green drive flank, orange coast flank, red in the gap);
-* couplings, springs and joints are short static connectors; a fixed body is a grey block.
+* couplings, springs and joints are short static connectors (the cylinders of couplings and
+  tyres, like the wheels' discs, are static instances of the drums mesh); a fixed body is a
+  grey block.
 
 Clicking an element calls ``on_pick(name, client)`` (bodies through their meshes, shafts
 through a ray pick on the layout).
@@ -41,8 +43,8 @@ SEGMENT_ASPECT = 1.2
 SEGMENTS): a short stubby journal hardly twists visibly, a long propeller shaft does."""
 SHAFT_SIDES = 8
 """Sides of a shaft segment (an open tube: its ends are hidden in the next segment)."""
-DRUM_SIDES = 16
-"""Sides of a drawn disc or drum (and 8 for crank pins, 12 for connectors)."""
+DRUM_SIDES = 24
+"""Sides of a drawn disc, drum, gear wheel disc or connector cylinder (8 for crank pins)."""
 COLOR_EVERY = 3
 """Shaft colours are re-sent every this many frames."""
 KIND_COLORS = {
@@ -196,11 +198,10 @@ def gear_outline(wheel: geometry.WheelGeom, clearance: float = 0.0) -> np.ndarra
     return np.array(pts)
 
 
-TOOTH_DEPTH = 0.5
+TOOTH_DEPTH = 1.0
 """How far [modules] the unit tooth reaches below the root circle, into its wheel's disc
-(so no gap shows between a tooth and the disc's polygon)."""
-WHEEL_SIDES = 48
-"""Sides of a wheel's disc (its rim is the root circle between the teeth)."""
+(so no gap shows between a tooth and the disc's polygon: a DRUM_SIDES-gon lies up to
+r (1 - cos(pi / DRUM_SIDES)) inside its circle, 0.5 modules for 116 teeth)."""
 DRIVING_GEAR_COLOR = (200, 185, 110)
 """The driving ("from") wheel of a mesh, lighter than the driven one (KIND_COLORS)."""
 
@@ -446,7 +447,9 @@ class DrivelineScene:
         self._pins: Any = None
         self._drawn_marks: np.ndarray | None = None
         self._body_index: dict[str, int] = {}
-        self._wheel_disc: Any = None
+        self._drum_parts: list[tuple[Any, Any, Any, Any]] = []
+        """(position, wxyz, scale, colour) of each instance of the drums mesh."""
+        self._drum_static_q = np.zeros((0, 4))
         self._tooth_mesh: Any = None
         self._teeth: dict[str, np.ndarray] = {}
         self._wheel_body: list[str] = []
@@ -509,7 +512,8 @@ class DrivelineScene:
             self._drawn.clear()
             self._drums = self._marks = self._pins = None
             self._drawn_marks = None
-            self._wheel_disc = self._tooth_mesh = None
+            self._tooth_mesh = None
+            self._drum_parts = []
             self._wheel_drawn = None
             self._labels.clear()
             self._contact_state.clear()
@@ -522,6 +526,7 @@ class DrivelineScene:
             self._add_shafts(lay)
             for c in lay.connectors.values():
                 self._add_connector(c)
+            self._add_drums()
             self._add_contacts(lay)
             for name in lay.element_names():
                 position, anchor = lay.label(name)
@@ -602,18 +607,10 @@ class DrivelineScene:
             elif b.kind == "gear":  # a node (its pose is read by the tests), no mesh
                 self._bodies[b.name] = sc.add_frame(f"/driveline/bodies/{b.name}",
                                                     show_axes=False, position=b.position)
+        self._drum_parts = [(b.position, (1.0, 0.0, 0.0, 0.0), (b.width, b.radius, b.radius),
+                             KIND_COLORS.get(b.kind, (150, 150, 150)))
+                            for b in (lay.bodies[n] for n in self._round)]
         self._add_wheels(lay)
-        if self._round:
-            bs = [lay.bodies[n] for n in self._round]
-            v, f = cylinder(1.0, 1.0, DRUM_SIDES)
-            self._drums = sc.add_batched_meshes_simple(
-                "/driveline/drums", v, f, batched_wxyzs=np.tile((1.0, 0, 0, 0), (len(bs), 1)),
-                batched_positions=np.array([b.position for b in bs]),
-                batched_scales=np.array([(b.width, b.radius, b.radius) for b in bs]),
-                batched_colors=linear_rgb([KIND_COLORS.get(b.kind, (150, 150, 150))
-                                           for b in bs]),
-                lod="off", cast_shadow=False, receive_shadow=False)
-            self._drums.on_click(self._ray_pick)
         # marks: round bodies (scaled like their drum), and the first wheel of gear bodies
         marks = [(lay.bodies[n].position, (lay.bodies[n].width, lay.bodies[n].radius,
                                            lay.bodies[n].radius)) for n in self._round]
@@ -646,6 +643,23 @@ class DrivelineScene:
                 receive_shadow=False)
             self._pins.on_click(self._ray_pick)
 
+    def _add_drums(self) -> None:
+        """Every cylinder of the scene in one draw call: instances of one unit cylinder -
+        the round bodies first (instance i = self._round[i], turned every frame), then the
+        static ones: the gear wheels' discs, the couplings' and tyres' cylinders."""
+        parts = self._drum_parts
+        if not parts:
+            return
+        self._drum_static_q = np.array([p[1] for p in parts[len(self._round):]]).reshape(-1, 4)
+        v, f = cylinder(1.0, 1.0, DRUM_SIDES)
+        self._drums = self._scene.add_batched_meshes_simple(
+            "/driveline/drums", v, f, batched_wxyzs=np.array([p[1] for p in parts]),
+            batched_positions=np.array([p[0] for p in parts]),
+            batched_scales=np.array([p[2] for p in parts]),
+            batched_colors=linear_rgb([p[3] for p in parts]),
+            lod="off", cast_shadow=False, receive_shadow=False)
+        self._drums.on_click(self._ray_pick)
+
     def _mesh(self, name: str, v: np.ndarray, f: np.ndarray, **kw: Any) -> Any:
         kw.setdefault("cast_shadow", False)
         kw.setdefault("receive_shadow", False)
@@ -658,10 +672,10 @@ class DrivelineScene:
 
     def _add_wheels(self, lay: geometry.Layout) -> None:
         """All toothed wheels in two draw calls: their discs (root circle, face width) as
-        instances of one unit cylinder, all their teeth as instances of one unit tooth
+        instances of the drums' unit cylinder, all their teeth as instances of one unit tooth
         (:func:`tooth_instances`). In software WebGL a draw call costs ~2 ms of the
         page's frame whatever it draws: one mesh per wheel cost the car ~12 ms."""
-        self._wheel_disc = self._tooth_mesh = None
+        self._tooth_mesh = None
         self._wheel_drawn = None
         wheels = self._wheels()
         if not wheels:
@@ -669,15 +683,9 @@ class DrivelineScene:
         self._wheel_body = [w.body for w, _, _ in wheels]
         colors = [DRIVING_GEAR_COLOR if driving else KIND_COLORS["gear"]
                   for _, _, driving in wheels]
-        v, f = cylinder(1.0, 1.0, WHEEL_SIDES)
-        self._wheel_disc = self._scene.add_batched_meshes_simple(
-            "/driveline/wheels", v, f,
-            batched_wxyzs=np.tile((1.0, 0.0, 0.0, 0.0), (len(wheels), 1)),
-            batched_positions=np.array([w.centre for w, _, _ in wheels]),
-            batched_scales=np.array([(w.face_width, w.root_radius, w.root_radius)
-                                     for w, _, _ in wheels]),
-            batched_colors=linear_rgb(colors), lod="off", flat_shading=True,
-            cast_shadow=False, receive_shadow=False)
+        for (w, _, _), color in zip(wheels, colors):  # the discs: instances of the drums
+            self._drum_parts.append((w.centre, (1.0, 0.0, 0.0, 0.0),
+                                     (w.face_width, w.root_radius, w.root_radius), color))
         self._teeth = tooth_instances([(w, c) for w, c, _ in wheels])
         q, pos = tooth_poses(self._teeth, np.zeros(len(wheels)))
         tv, tf = unit_tooth()
@@ -686,8 +694,7 @@ class DrivelineScene:
             batched_scales=self._teeth["scale"],
             batched_colors=linear_rgb(colors)[self._teeth["wheel"]], lod="off",
             flat_shading=True, cast_shadow=False, receive_shadow=False)
-        for h in (self._wheel_disc, self._tooth_mesh):
-            h.on_click(self._ray_pick)
+        self._tooth_mesh.on_click(self._ray_pick)
 
     def _clearance(self, g: geometry.GearGeom) -> float:
         """Tooth clearance drawn at the pitch circle: backlash x amplification (capped)."""
@@ -751,24 +758,30 @@ class DrivelineScene:
         return sl.stop - sl.start
 
     def _add_connector(self, c: geometry.ConnectorGeom) -> None:
+        """A coupling (an elastic element between two flanges) or a tyre (a dark ring pair)
+        as cylinders, instances of the drums mesh; a joint (a cross between two forks) as
+        a mesh of its own."""
         a, b = np.asarray(c.start), np.asarray(c.end)
         d = b - a
         length = float(np.linalg.norm(d))
-        if c.kind == "spring":  # tyre: a dark ring pair
-            v, f = merge(cylinder(c.radius, 0.35 * length, 12, x0=0.0),
-                         cylinder(0.7 * c.radius, length, 12, x0=0.0),
-                         cylinder(c.radius, 0.35 * length, 12, x0=0.65 * length))
-        elif c.kind == "joint":  # a cross between two forks
-            r = c.radius
-            v, f = merge(box((0.3 * length, -r, -0.2 * r), (0.7 * length, r, 0.2 * r)),
-                         box((0.3 * length, -0.2 * r, -r), (0.7 * length, 0.2 * r, r)),
-                         cylinder(0.4 * r, length, 8, x0=0.0))
-        else:  # coupling: elastic element between two flanges
-            v, f = merge(cylinder(c.radius, length, 12, x0=0.0),
-                         cylinder(1.25 * c.radius, 0.2 * length, 12, x0=0.4 * length))
-        h = self._mesh(
-            f"/driveline/connectors/{c.name}", v, f, color=CONNECTOR_COLORS.get(c.kind),
-            position=c.start, wxyz=tuple(q_from_x(d)))
+        q = tuple(q_from_x(d))
+        color = CONNECTOR_COLORS.get(c.kind)
+        if c.kind in ("spring", "coupling"):
+            if c.kind == "spring":  # (radius, x0, width) as fractions of radius, length
+                parts = ((1.0, 0.0, 0.35), (0.7, 0.0, 1.0), (1.0, 0.65, 0.35))
+            else:
+                parts = ((1.0, 0.0, 1.0), (1.25, 0.4, 0.2))
+            u = d / length if length > 0 else np.array([1.0, 0.0, 0.0])
+            for r, x0, w in parts:
+                self._drum_parts.append((a + u * length * (x0 + w / 2), q,
+                                         (w * length, r * c.radius, r * c.radius), color))
+            return
+        r = c.radius
+        v, f = merge(box((0.3 * length, -r, -0.2 * r), (0.7 * length, r, 0.2 * r)),
+                     box((0.3 * length, -0.2 * r, -r), (0.7 * length, 0.2 * r, r)),
+                     cylinder(0.4 * r, length, 8, x0=0.0))
+        h = self._mesh(f"/driveline/connectors/{c.name}", v, f, color=color,
+                       position=c.start, wxyz=q)
         self._clickable(h, c.name)
 
     def _clickable(self, handle: Any, name: str) -> None:
@@ -944,7 +957,8 @@ class DrivelineScene:
                 q = qx(self._drawn_marks)
                 self._marks.batched_wxyzs = q
                 if self._drums is not None:
-                    self._drums.batched_wxyzs = q[:len(self._round)]
+                    self._drums.batched_wxyzs = np.concatenate(
+                        [q[:len(self._round)], self._drum_static_q])
                 if self._pins is not None:
                     ang = np.array([drawn[n] for n in self._cranks])
                     c, s_ = np.cos(ang), np.sin(ang)

@@ -180,12 +180,15 @@ def test_scene_draws_the_car_in_few_meshes() -> None:
     batched = {n for m, n in meshes if m == "add_batched_meshes_simple"}
     assert batched == {"/driveline/drums", "/driveline/marks", "/driveline/pins",
                        "/driveline/shafts", "/driveline/shaft_stripes", "/driveline/contacts",
-                       "/driveline/wheels", "/driveline/teeth"}
+                       "/driveline/teeth"}
     # in software WebGL every draw call costs ~2 ms of the page's frame: one mesh per
-    # batched kind and per connector, nothing per body, shaft, wheel or gear mesh
-    assert len(meshes) == len(batched) + len(d.couplings) + len(d.springs)
+    # batched kind (and per joint: none in the car), nothing per body, shaft, wheel,
+    # gear mesh, coupling or tyre
+    assert len(meshes) == len(batched)
     kw = {n: k for m, n, k in fake.calls}
-    assert len(kw["/driveline/wheels"]["batched_wxyzs"]) == 2 * len(d.gears)
+    kinds = [c.kind for c in sc.layout.connectors.values()]
+    assert len(kw["/driveline/drums"]["batched_wxyzs"]) == (  # bodies, wheel discs, cylinders
+        len(sc._round) + 2 * len(d.gears) + 2 * kinds.count("coupling") + 3 * kinds.count("spring"))
     assert len(kw["/driveline/teeth"]["batched_wxyzs"]) == sum(
         w.teeth for g in sc.layout.gears.values() for w in (g.wheel_from, g.wheel_to))
     for b in d.bodies:  # every body has a pose in the page
