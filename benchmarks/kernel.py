@@ -4,8 +4,11 @@ Usage::
 
     python benchmarks/kernel.py [--quick] [--json out.json]
 
-CPU time (``time.process_time``) of ``Run.advance`` is what is compared with the targets:
-the machine is shared, so wall time is shown beside it but varies with the load. Each
+CPU time of the calling thread (``time.thread_time``) of ``Run.advance`` is what is compared
+with the targets (the kernel runs in that thread; ``process_time`` would also count numpy's
+BLAS worker threads, which spin for a while after a BLAS call such as ``np.polyfit`` and
+doubled the chain10 figure on 2 cores): the machine is shared, so wall time is shown beside
+it but varies with the load. Each
 timing is the best of a few repeats. Compile time is measured in subprocesses with a
 temporary ``NUMBA_CACHE_DIR``: cold (empty cache) and warm (the cache just written).
 
@@ -70,9 +73,9 @@ def _timed_run(d, repeats: int, **kw) -> tuple[float, float, Run]:
     best = (np.inf, np.inf, None)
     for _ in range(repeats):
         r = Run(d, **kw)
-        c0, w0 = time.process_time(), time.perf_counter()
+        c0, w0 = time.thread_time(), time.perf_counter()
         r.advance()
-        c, w = time.process_time() - c0, time.perf_counter() - w0
+        c, w = time.thread_time() - c0, time.perf_counter() - w0
         if c < best[0]:
             best = (c, w, r)
     return best
