@@ -596,7 +596,7 @@ def _block_departures(nk, rem0, every, o0, h, wav, es, eslot, eni, winb, wb, o_s
             slot -= bl
         eslot[p] = slot
         es[p, ES_INT] = integ
-        es[p, ES_WIN] = winb[p, nk - 1]
+        es[p, ES_WIN] = wi[nk - 1]
 
 
 @njit(cache=True, inline="always", error_model="numpy")
@@ -813,6 +813,13 @@ def _newton_step(c, h, bs, scr, resid, jac, escr, bf, bi, ef, ei, tf, ti, tqs, h
 
 
 @njit(cache=True, inline="always", error_model="numpy")
+def _body_rows(i, zwb, etb, wb):
+    """Body i's rows of the block scratch (forcing zwb, etb; new speeds wb) as 1-D views:
+    indexed by the step loop's range variable they need no negative-index fix-ups."""
+    return zwb[i], etb[i], wb[i]
+
+
+@njit(cache=True, inline="always", error_model="numpy")
 def _simple_block(c, n, nk, rem0, every, h, bs, scr, acc, zwb, etb, wb, linv, out, bf, cl,
                   cb_idx):
     """A free body with constant external torque and no elements: its block in registers.
@@ -843,9 +850,7 @@ def _simple_block(c, n, nk, rem0, every, h, bs, scr, acc, zwb, etb, wb, linv, ou
     rem = rem0
     oc = (n + rem0) // every  # index of the next output sample
     zw_prev = scr[i, W_ZW2]  # the forcing of the step before (kept between blocks)
-    zw_i = zwb[i]  # 1-D rows: no index fix-ups in the loop
-    et_i = etb[i]  # 1-D rows: no index fix-ups in the loop
-    wb_i = wb[i]  # 1-D rows: no index fix-ups in the loop
+    zw_i, et_i, wb_i = _body_rows(i, zwb, etb, wb)
     for k in range(nk):
         zw = zw_i[k]
         ef = et_i[k]
@@ -952,12 +957,8 @@ def _pair_block(c, n, nk, rem0, every, h, bs, escr, st, acc, zwb, etb, wb, linv,
     pd = pd_prev
     rem = rem0
     oc = (n + rem0) // every  # index of the next output sample
-    zw_ia = zwb[ia]  # 1-D rows: no index fix-ups in the loop
-    et_ia = etb[ia]  # 1-D rows: no index fix-ups in the loop
-    wb_ia = wb[ia]  # 1-D rows: no index fix-ups in the loop
-    zw_ib = zwb[ib]  # 1-D rows: no index fix-ups in the loop
-    et_ib = etb[ib]  # 1-D rows: no index fix-ups in the loop
-    wb_ib = wb[ib]  # 1-D rows: no index fix-ups in the loop
+    zw_ia, et_ia, wb_ia = _body_rows(ia, zwb, etb, wb)
+    zw_ib, et_ib, wb_ib = _body_rows(ib, zwb, etb, wb)
     for k in range(nk):
         zwa = zw_ia[k]
         zwo = zw_ib[k]
@@ -1097,9 +1098,7 @@ def _newton_single_block(c, n, nk, rem0, every, h, state, out, model):
     oc = (n + rem0) // every  # index of the next output sample
     # a crank's R carried to first order would miss its I'' term: no early acceptance
     smooth = bf[i, B_HAS_CRANK] == 0.0
-    zw_i = zwb[i]  # 1-D rows: no index fix-ups in the loop
-    et_i = etb[i]  # 1-D rows: no index fix-ups in the loop
-    wb_i = wb[i]  # 1-D rows: no index fix-ups in the loop
+    zw_i, et_i, wb_i = _body_rows(i, zwb, etb, wb)
     for k in range(nk):
         s = n + k
         _torque_time(c, (s + 1) * h, bi, tf, ti, tab, tqs, btq, cl, cb_idx)
@@ -1234,12 +1233,8 @@ def _newton_pair_block(c, n, nk, rem0, every, h, state, out, model, ns):
     evals = 0
     rem = rem0
     oc = (n + rem0) // every  # index of the next output sample
-    zw_ia = zwb[ia]  # 1-D rows: no index fix-ups in the loop
-    et_ia = etb[ia]  # 1-D rows: no index fix-ups in the loop
-    wb_ia = wb[ia]  # 1-D rows: no index fix-ups in the loop
-    zw_ib = zwb[ib]  # 1-D rows: no index fix-ups in the loop
-    et_ib = etb[ib]  # 1-D rows: no index fix-ups in the loop
-    wb_ib = wb[ib]  # 1-D rows: no index fix-ups in the loop
+    zw_ia, et_ia, wb_ia = _body_rows(ia, zwb, etb, wb)
+    zw_ib, et_ib, wb_ib = _body_rows(ib, zwb, etb, wb)
     for k in range(nk):
         s = n + k
         _torque_time(c, (s + 1) * h, bi, tf, ti, tab, tqs, btq, cl, cb_idx)
