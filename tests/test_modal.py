@@ -18,6 +18,8 @@ import os
 import numpy as np
 import pytest
 from scipy.linalg import eigh
+from scipy.sparse import csc_matrix
+from scipy.sparse.linalg import eigsh
 from scipy.optimize import brentq
 
 from solver.errors import DrivelineError
@@ -250,9 +252,15 @@ def _fe_frequencies(d: Driveline, n_el: int, count: int) -> np.ndarray:
                 if i >= 0 and j >= 0:
                     K[i, j] += kv
                     M[i, j] += mv
-    w2 = eigh(K, M, eigvals_only=True)
+    # shift-invert Lanczos about a small negative shift (K - sigma M is then positive
+    # definite): the lowest eigenvalues come out accurate relative to themselves. A dense
+    # eigh carries round-off eps * lambda_max, which for stiff meshes on light shaft elements
+    # reached 1.6e-7 of the lowest mode (numpy 2.4 / scipy 1.17 OpenBLAS).
+    sigma = -(2 * math.pi * 10.0) ** 2
+    w2 = np.sort(eigsh(csc_matrix(K), k=count + 2, M=csc_matrix(M), sigma=sigma, which="LM",
+                       return_eigenvectors=False))
     f = np.sqrt(np.abs(w2)) / (2 * math.pi)
-    return f[f > 1.0][:count]  # drop the rigid-body mode (numerically ~1e-2 Hz: stiff meshes)
+    return f[f > 1.0][:count]  # drop the rigid-body mode
 
 
 def test_branched_looped_shafts_against_extrapolated_finite_elements():
@@ -277,10 +285,9 @@ def test_branched_looped_shafts_against_extrapolated_finite_elements():
     f1, f2 = _fe_frequencies(d, 200, 8), _fe_frequencies(d, 400, 8)
     rich = (4 * f2 - f1) / 3  # consistent mass: error ~ c h^2 + O(h^4)
     # at 200/400 elements the h^4 remainder after extrapolation is < 1e-9 relative for these
-    # modes (Omega tau / N < 0.02), but the FE eigenvalues carry round-off eps ||K|| / lambda
-    # ~ 1e-8 for the lowest mode (stiff meshes, 2000 dofs): hence 1e-7. Raw FE error at
-    # N = 400 is ~1e-6.
-    np.testing.assert_allclose(m.frequencies, rich, rtol=1e-7)
+    # modes (Omega tau / N < 0.02; 1e-10 measured) and the shift-invert eigenvalues carry no
+    # eps * lambda_max round-off: hence 1e-9. Raw FE error at N = 400 is ~1e-6.
+    np.testing.assert_allclose(m.frequencies, rich, rtol=1e-9)
     assert np.max(np.abs(f2 / m.frequencies - 1)) > 1e-8  # the FE model alone is not that close
 
 
