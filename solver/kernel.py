@@ -70,14 +70,14 @@ S_THETA, S_OMEGA, S_ACC, S_RLAST, S_MLAST = range(5)
 W_NEW, W_ZW2, W_ETAF, W_RNEW, W_MNEW, W_OLD = range(6)
 # sf: shaft floats; si: shaft ints (u ring at SH_UOFF, v ring at SH_VOFF, each 2 * SH_LEN)
 SH_Z, SH_DELAY, SH_MID_C0, SH_MID_C1 = range(4)
-SH_UOFF, SH_VOFF, SH_LEN, SH_MID_K, SH_END_L = range(5)
+SH_UOFF, SH_VOFF, SH_LEN, SH_MID_K, SH_END_L, SH_END_R = range(6)
 # eni / enf: shaft ends (sorted by cluster); es: end state
 EN_BODY, EN_SHAFT, EN_SIDE, EN_RD, EN_WR, EN_LEN, EN_BACK, EN_LOCAL = range(8)
 EN_Z, EN_EZ, EN_C0, EN_C1, EN_C2, EN_C3 = range(6)
 ES_WIN, ES_WNEW, ES_INT = range(3)
 # ei: element ints; escr: element scratch; lel: linear element constants
 E_CODE, E_A, E_B = range(3)
-X_F, X_FE, X_CT, X_V, X_DV, X_PD, X_DV_PREV, X_PD_PREV, X_CT_PREV = range(9)
+X_F, X_FE, X_CT, X_V, X_DV, X_PD, X_DV_PREV, X_PD_PREV, X_CT_PREV, X_S = range(10)
 L_K, L_C, L_GA, L_GB, L_SCALE, L_GEAR = range(6)
 # ti: torque ints
 T_CODE, T_BODY, T_TAB_OFF, T_TAB_N, T_HARM_OFF, T_HARM_N, T_DENSE_OFF, T_DENSE_N = range(8)
@@ -526,19 +526,21 @@ def _block_arrivals(nk, wav, es, eslot, eni, enf, winb, zwb, etb, nb, any_eta):
         # 1-D views indexed by range variables: no negative-index fix-ups in the loops
         src = wav[i0:i0 + nk + 3]
         wi = winb[p]
-        for k in range(nk):
-            wi[k] = c0 * src[k] + c1 * src[k + 1] + c2 * src[k + 2] + c3 * src[k + 3]
         i = eni[p, EN_LOCAL]
-        if i < nb:  # a free body
+        if i < nb:  # a free body: the wave and its forcing in one pass
             z2 = 2.0 * enf[p, EN_Z]
             first = p == 0 or eni[p - 1, EN_LOCAL] != i
             zi = zwb[i]
             if first:
                 for k in range(nk):
-                    zi[k] = z2 * wi[k]
+                    x = c0 * src[k] + c1 * src[k + 1] + c2 * src[k + 2] + c3 * src[k + 3]
+                    wi[k] = x
+                    zi[k] = z2 * x
             else:
                 for k in range(nk):
-                    zi[k] += z2 * wi[k]
+                    x = c0 * src[k] + c1 * src[k + 1] + c2 * src[k + 2] + c3 * src[k + 3]
+                    wi[k] = x
+                    zi[k] += z2 * x
             if any_eta:
                 ez2 = 2.0 * enf[p, EN_EZ]
                 ti_ = etb[i]
@@ -551,52 +553,9 @@ def _block_arrivals(nk, wav, es, eslot, eni, enf, winb, zwb, etb, nb, any_eta):
                     ti_[0] += d0
                     for k in range(1, nk):
                         ti_[k] += ez2 * (wi[k] - wi[k - 1])
-
-
-@njit(cache=True, error_model="numpy", _nrt=False, nogil=True)
-def _block_departures(nk, rem0, every, o0, h, wav, es, eslot, eni, winb, wb, o_shw):
-    """Departing waves u_out = omega - w_in of every shaft end for the block (wb: the
-    bodies' new speeds per step; its last row is zero, for fixed bodies) into their rings;
-    the wave integrals and their output samples (o0: index of the block's first output
-    sample, rem0 steps into the block)."""
-    hh = 0.5 * h
-    for p in range(eni.shape[0]):
-        i = eni[p, EN_LOCAL]
-        bl = eni[p, EN_LEN]
-        wr = eni[p, EN_WR]
-        j = eni[p, EN_SHAFT]
-        col = 2 + eni[p, EN_SIDE]
-        slot = eslot[p]
-        # 1-D views; the ring index unsigned (no negative-index fix-ups in the loop)
-        ring = wav[wr:wr + 2 * bl]
-        wbi = wb[i]
-        wi = winb[p]
-        ubl = np.uint64(bl)
-        prev = ring[slot]
-        integ = es[p, ES_INT]
-        rem = rem0
-        o = o0
-        s1 = np.uint64(slot + 1)
-        for k in range(nk):
-            out = wbi[k] - wi[k]
-            integ += hh * (prev + out)
-            prev = out
-            s = s1 + np.uint64(k)
-            if s >= ubl:
-                s -= ubl
-            ring[s] = out
-            ring[s + ubl] = out
-            rem -= 1
-            if rem == 0:
-                rem = every
-                o_shw[o, j, col] = integ
-                o += 1
-        slot += nk
-        if slot >= bl:
-            slot -= bl
-        eslot[p] = slot
-        es[p, ES_INT] = integ
-        es[p, ES_WIN] = wi[nk - 1]
+        else:  # an end at a fixed body: only its wave (for the departures)
+            for k in range(nk):
+                wi[k] = c0 * src[k] + c1 * src[k + 1] + c2 * src[k + 2] + c3 * src[k + 3]
 
 
 @njit(cache=True, inline="always", error_model="numpy")
@@ -820,7 +779,7 @@ def _body_rows(i, zwb, etb, wb):
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _simple_block(c, n, nk, rem0, every, h, bs, scr, acc, zwb, etb, wb, linv, out, bf, cl,
+def _simple_block(c, n, nk, rem0, o0, every, h, bs, scr, acc, zwb, etb, wb, linv, out, bf, cl,
                   cb_idx):
     """A free body with constant external torque and no elements: its block in registers.
 
@@ -848,23 +807,33 @@ def _simple_block(c, n, nk, rem0, every, h, bs, scr, acc, zwb, etb, wb, linv, ou
     damp = acc[c, A_DAMP_BODY]
     eta = acc[c, A_ETA]
     rem = rem0
-    oc = (n + rem0) // every  # index of the next output sample
+    oc = o0  # index of the next output sample
     zw_prev = scr[i, W_ZW2]  # the forcing of the step before (kept between blocks)
+    # energy terms that are identically zero for this body are skipped (constant flags:
+    # every step does the same arithmetic, whatever the block length); R and the
+    # acceleration only where they are output and at the block's end
+    has_work = mt != 0.0 or mlast != 0.0
+    has_damp = d != 0.0
+    has_eta = etaz != 0.0
+    ef = 0.0
+    zw = zw_prev
     zw_i, et_i, wb_i = _body_rows(i, zwb, etb, wb)
     for k in range(nk):
         zw = zw_i[k]
-        ef = et_i[k]
+        if has_eta:
+            ef = et_i[k]
         if n + k == 0:  # R at t = 0 comes from initialize()
             w1 = (a * w + ef + hh * (r + mt + zw)) * inv
         else:
             w1 = alpha * w + inv * (ef + hh * (2.0 * mt + zw_prev + zw))
         zw_prev = zw
-        r = mt - dz * w1 + zw
-        work += hh * (mlast * w + mt * w1)
-        damp += hh * d * (w * w + w1 * w1)
-        eta -= 0.5 * (w + w1) * (etaz * (w1 - w) - ef)
+        if has_work:
+            work += hh * (mlast * w + mt * w1)
+        if has_damp:
+            damp += hh * d * (w * w + w1 * w1)
+        if has_eta:
+            eta -= 0.5 * (w + w1) * (etaz * (w1 - w) - ef)
         th += hh * (w + w1)
-        ac = (r + ef * invh) * inv_a
         wb_i[k] = w1
         w = w1
         mlast = mt
@@ -875,13 +844,15 @@ def _simple_block(c, n, nk, rem0, every, h, bs, scr, acc, zwb, etb, wb, linv, ou
             oc += 1
             o_body[o, i, 0] = th
             o_body[o, i, 1] = w
-            o_body[o, i, 2] = ac
+            o_body[o, i, 2] = (mt - dz * w + zw + ef * invh) * inv_a
             o_energy[o, 0] += work
             o_energy[o, 1] += 0.5 * inertia * w * w
             o_energy[o, 4] += damp
             o_energy[o, 5] += acc[c, A_DAMP_ELEM]
             o_energy[o, 6] += acc[c, A_PARAM]
             o_energy[o, 7] += eta
+    r = mt - dz * w + zw
+    ac = (r + ef * invh) * inv_a
     scr[i, W_ZW2] = zw_prev
     bs[i, S_THETA] = th
     bs[i, S_OMEGA] = w
@@ -895,10 +866,20 @@ def _simple_block(c, n, nk, rem0, every, h, bs, scr, acc, zwb, etb, wb, linv, ou
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _pair_block(c, n, nk, rem0, every, h, bs, escr, st, acc, zwb, etb, wb, linv, out, bf, bi,
-                ei, lel, cl, ce_idx, ns):
+def _pair_block(c, n, nk, rem0, o0, every, h, bs, escr, scr, st, acc, zwb, etb, wb, linv, out, bf,
+                bi, ei, lel, cl, ce_idx, ns):
     """Two free bodies joined by one linear element, constant external torques: the block
-    in registers (the closed-form step of _linear_step written out for m = 2)."""
+    in registers, as the closed-form step of _linear_step rewritten as a 3-state
+    recurrence.
+
+    With G = (ga, -gb), the twist s = G.theta, u = (w_a, w_b) and R eliminated (R_n = M
+    - Dz u_n + zw_{n-1} - G f_n), the trapezoidal step reads u+ = L (P u + q s + F), s+ = s
+    + h/2 G.(u + u+), with P = A - h/2 Dz - (h/2 c + h^2/4 k) G G^T, q = -h k G and the
+    forcing F = h/2 (2 M + zw_{n-1} + zw_n) + etaf. Substituted, (u+, s+) = T (u, s) + S F:
+    each new state is three products and a forcing term away from the old one (the
+    forcing, the angles, the element force and every energy are off that critical path).
+    The twist is a state of its own (kept in escr between blocks): the element force comes
+    from it, not from the difference of two large angles."""
     o_body, o_sht, o_shw, o_elf, o_elct, o_env, o_energy = out
     e = ce_idx[cl[c, C_E0]]
     ia = ei[e, E_A]
@@ -922,8 +903,6 @@ def _pair_block(c, n, nk, rem0, every, h, bs, escr, st, acc, zwb, etb, wb, linv,
     inb = bf[ib, B_INERTIA]
     eza = bf[ia, B_ETAZ]
     ezb = bf[ib, B_ETAZ]
-    aa = ina + eza
-    ab = inb + ezb
     da = bf[ia, B_DAMPING]
     db = bf[ib, B_DAMPING]
     dza = da + bf[ia, B_ZSUM]
@@ -932,6 +911,26 @@ def _pair_block(c, n, nk, rem0, every, h, bs, escr, st, acc, zwb, etb, wb, linv,
     ivb = bf[ib, B_INV_A]
     mta = bf[ia, B_MCONST]
     mtb = bf[ib, B_MCONST]
+    # the recurrence's constants (P, q as in the docstring; T = [[m, q], [au, as]])
+    c2 = hh * ce + hh * hh * kk
+    p_aa = ina + eza - hh * dza - c2 * ga * ga
+    p_ab = c2 * ga * gb
+    p_bb = inb + ezb - hh * dzb - c2 * gb * gb
+    qa = -h * kk * ga
+    qb = h * kk * gb
+    m_aa = l_aa * p_aa + l_ab * p_ab
+    m_ab = l_aa * p_ab + l_ab * p_bb
+    m_ba = l_ba * p_aa + l_bb * p_ab
+    m_bb = l_ba * p_ab + l_bb * p_bb
+    q_a = l_aa * qa + l_ab * qb
+    q_b = l_ba * qa + l_bb * qb
+    as_ = 1.0 + hh * (ga * q_a - gb * q_b)
+    au_a = hh * (ga + ga * m_aa - gb * m_ba)
+    au_b = hh * (ga * m_ab - gb * m_bb - gb)
+    sf_a = hh * (ga * l_aa - gb * l_ba)
+    sf_b = hh * (ga * l_ab - gb * l_bb)
+    m2a = 2.0 * mta
+    m2b = 2.0 * mtb
     tha = bs[ia, S_THETA]
     wa = bs[ia, S_OMEGA]
     ra = bs[ia, S_RLAST]
@@ -942,6 +941,20 @@ def _pair_block(c, n, nk, rem0, every, h, bs, escr, st, acc, zwb, etb, wb, linv,
     rb = bs[ib, S_RLAST]
     mb = bs[ib, S_MLAST]
     acb = bs[ib, S_ACC]
+    if n == 0:  # R at t = 0 comes from initialize(): the forcing "of the step before"
+        tw = ga * tha - gb * thb
+        f = kk * tw + ce * (ga * wa - gb * wbb)
+        zpa = ra - mta + dza * wa + ga * f
+        zpb = rb - mtb + dzb * wbb - gb * f
+    else:
+        tw = escr[e, X_S]
+        zpa = scr[ia, W_ZW2]
+        zpb = scr[ib, W_ZW2]
+    # energy terms that are identically zero for this pair are skipped (constant flags:
+    # every step does the same arithmetic, whatever the block length)
+    has_work = mta != 0.0 or mtb != 0.0 or ma != 0.0 or mb != 0.0
+    has_damp = da != 0.0 or db != 0.0
+    has_eta = eza != 0.0 or ezb != 0.0
     work = acc[c, A_WORK]
     damp = acc[c, A_DAMP_BODY]
     eta = acc[c, A_ETA]
@@ -955,36 +968,42 @@ def _pair_block(c, n, nk, rem0, every, h, bs, escr, st, acc, zwb, etb, wb, linv,
     f = escr[e, X_F]
     fe = escr[e, X_FE]
     pd = pd_prev
+    zwa = zpa
+    zwo = zpb
+    efa = 0.0
+    efb = 0.0
     rem = rem0
-    oc = (n + rem0) // every  # index of the next output sample
+    oc = o0  # index of the next output sample
     zw_ia, et_ia, wb_ia = _body_rows(ia, zwb, etb, wb)
     zw_ib, et_ib, wb_ib = _body_rows(ib, zwb, etb, wb)
     for k in range(nk):
         zwa = zw_ia[k]
         zwo = zw_ib[k]
-        efa = et_ia[k]
-        efb = et_ib[k]
-        f0 = kk * (ga * (tha + hh * wa) - gb * (thb + hh * wbb))
-        rhs_a = aa * wa + efa + hh * (ra + mta + zwa) - hh * ga * f0
-        rhs_b = ab * wbb + efb + hh * (rb + mtb + zwo) + hh * gb * f0
-        wa1 = l_aa * rhs_a + l_ab * rhs_b
-        wb1 = l_ba * rhs_a + l_bb * rhs_b
+        fa_ = hh * (m2a + zpa + zwa)
+        fb_ = hh * (m2b + zpb + zwo)
+        if has_eta:
+            efa = et_ia[k]
+            efb = et_ib[k]
+            fa_ += efa
+            fb_ += efb
+        wa1 = (m_aa * wa + m_ab * wbb) + (q_a * tw + (l_aa * fa_ + l_ab * fb_))
+        wb1 = (m_ba * wa + m_bb * wbb) + (q_b * tw + (l_ba * fa_ + l_bb * fb_))
+        tw = (au_a * wa + au_b * wbb) + (as_ * tw + (sf_a * fa_ + sf_b * fb_))
         v = ga * wa1 - gb * wb1
-        fe = f0 + hh * kk * v
+        fe = kk * tw
         f = fe + ce * v
-        ra = mta - dza * wa1 + zwa - ga * f
-        rb = mtb - dzb * wb1 + zwo + gb * f
-        work += hh * (ma * wa + mta * wa1) + hh * (mb * wbb + mtb * wb1)
-        damp += hh * da * (wa * wa + wa1 * wa1) + hh * db * (wbb * wbb + wb1 * wb1)
-        eta -= (0.5 * (wa + wa1) * (eza * (wa1 - wa) - efa)
-                + 0.5 * (wbb + wb1) * (ezb * (wb1 - wbb) - efb))
-        pd = (f - fe) * v
+        if has_work:
+            work += hh * (ma * wa + mta * wa1) + hh * (mb * wbb + mtb * wb1)
+        if has_damp:
+            damp += hh * da * (wa * wa + wa1 * wa1) + hh * db * (wbb * wbb + wb1 * wb1)
+        if has_eta:
+            eta -= (0.5 * (wa + wa1) * (eza * (wa1 - wa) - efa)
+                    + 0.5 * (wbb + wb1) * (ezb * (wb1 - wbb) - efb))
+        pd = ce * v * v
         dele += hh * (pd_prev + pd)
         pd_prev = pd
         tha += hh * (wa + wa1)
         thb += hh * (wbb + wb1)
-        aca = (ra + efa * invh) * iva
-        acb = (rb + efb * invh) * ivb
         x = f * scale
         s_sum += x
         s_sq += x * x
@@ -996,6 +1015,8 @@ def _pair_block(c, n, nk, rem0, every, h, bs, escr, st, acc, zwb, etb, wb, linv,
         wb_ib[k] = wb1
         wa = wa1
         wbb = wb1
+        zpa = zwa
+        zpb = zwo
         ma = mta
         mb = mtb
         rem -= 1
@@ -1003,12 +1024,14 @@ def _pair_block(c, n, nk, rem0, every, h, bs, escr, st, acc, zwb, etb, wb, linv,
             rem = every
             q = oc
             oc += 1
+            ra = mta - dza * wa + zwa - ga * f
+            rb = mtb - dzb * wbb + zwo + gb * f
             o_body[q, ia, 0] = tha
             o_body[q, ia, 1] = wa
-            o_body[q, ia, 2] = aca
+            o_body[q, ia, 2] = (ra + efa * invh) * iva
             o_body[q, ib, 0] = thb
             o_body[q, ib, 1] = wbb
-            o_body[q, ib, 2] = acb
+            o_body[q, ib, 2] = (rb + efb * invh) * ivb
             o_elf[q, e] = x
             o_elct[q, e] = (1 if fe > 0.0 else (-1 if fe < 0.0 else 0)) if gear else 1
             o_env[q, s, 0] = s_lo
@@ -1026,6 +1049,10 @@ def _pair_block(c, n, nk, rem0, every, h, bs, escr, st, acc, zwb, etb, wb, linv,
             o_energy[q, 5] += dele
             o_energy[q, 6] += acc[c, A_PARAM]
             o_energy[q, 7] += eta
+    ra = mta - dza * wa + zwa - ga * f
+    rb = mtb - dzb * wbb + zwo + gb * f
+    aca = (ra + efa * invh) * iva
+    acb = (rb + efb * invh) * ivb
     bs[ia, S_THETA] = tha
     bs[ia, S_OMEGA] = wa
     bs[ia, S_RLAST] = ra
@@ -1036,6 +1063,8 @@ def _pair_block(c, n, nk, rem0, every, h, bs, escr, st, acc, zwb, etb, wb, linv,
     bs[ib, S_RLAST] = rb
     bs[ib, S_MLAST] = mb
     bs[ib, S_ACC] = acb
+    scr[ia, W_ZW2] = zpa
+    scr[ib, W_ZW2] = zpb
     acc[c, A_WORK] = work
     acc[c, A_DAMP_BODY] = damp
     acc[c, A_ETA] = eta
@@ -1044,6 +1073,7 @@ def _pair_block(c, n, nk, rem0, every, h, bs, escr, st, acc, zwb, etb, wb, linv,
     st[s, ST_SQ] = s_sq
     st[s, ST_LO] = s_lo
     st[s, ST_HI] = s_hi
+    escr[e, X_S] = tw
     escr[e, X_F] = f
     escr[e, X_FE] = fe
     escr[e, X_V] = 0.5 * fe * fe / kk if kk > 0.0 else 0.0
@@ -1070,7 +1100,7 @@ def _body_terms(i, th, th1, w1, h, zw, bf, bi, tf, ti, tqs, harm, btq):
 
 
 @njit(cache=True, error_model="numpy", _nrt=False, nogil=True)
-def _newton_single_block(c, n, nk, rem0, every, h, state, out, model):
+def _newton_single_block(c, n, nk, rem0, o0, every, h, state, out, model):
     """One free body without elements, non-linear torques or a crank: Newton per step
     (the arithmetic of _newton_step for m = 1) with the state in registers.
 
@@ -1095,7 +1125,7 @@ def _newton_single_block(c, n, nk, rem0, every, h, state, out, model):
     eta = acc[c, A_ETA]
     evals = 0
     rem = rem0
-    oc = (n + rem0) // every  # index of the next output sample
+    oc = o0  # index of the next output sample
     # a crank's R carried to first order would miss its I'' term: no early acceptance
     smooth = bf[i, B_HAS_CRANK] == 0.0
     zw_i, et_i, wb_i = _body_rows(i, zwb, etb, wb)
@@ -1168,7 +1198,7 @@ def _newton_single_block(c, n, nk, rem0, every, h, state, out, model):
 
 
 @njit(cache=True, error_model="numpy", _nrt=False, nogil=True)
-def _newton_pair_block(c, n, nk, rem0, every, h, state, out, model, ns):
+def _newton_pair_block(c, n, nk, rem0, o0, every, h, state, out, model, ns):
     """Two free bodies joined by one element, non-linear: Newton per step (the arithmetic
     of _newton_step for m = 2) with the state in registers.
 
@@ -1232,7 +1262,7 @@ def _newton_pair_block(c, n, nk, rem0, every, h, state, out, model, ns):
     gaps = 0
     evals = 0
     rem = rem0
-    oc = (n + rem0) // every  # index of the next output sample
+    oc = o0  # index of the next output sample
     zw_ia, et_ia, wb_ia = _body_rows(ia, zwb, etb, wb)
     zw_ib, et_ib, wb_ib = _body_rows(ib, zwb, etb, wb)
     for k in range(nk):
@@ -1412,7 +1442,7 @@ def _newton_pair_block(c, n, nk, rem0, every, h, state, out, model, ns):
 
 
 @njit(cache=True, error_model="numpy", _nrt=False, nogil=True)
-def _generic_block(c, n, nk, rem0, every, h, state, out, model, ns):
+def _generic_block(c, n, nk, rem0, o0, every, h, state, out, model, ns):
     """Any other cluster, step by step: the closed-form linear step with the inverse
     Jacobian, or Newton (compiled on its own, not inlined).
 
@@ -1460,7 +1490,7 @@ def _generic_block(c, n, nk, rem0, every, h, state, out, model, ns):
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _cluster_block(c, n, nk, rem0, every, h, state, out, model, ns):
+def _cluster_block(c, n, nk, rem0, o0, every, h, state, out, model, ns):
     """Advance cluster c from step n by nk steps (rem0: steps to the next output sample);
     the arriving waves are in winb/zwb/etb, the new speeds go to wb.
 
@@ -1472,20 +1502,20 @@ def _cluster_block(c, n, nk, rem0, every, h, state, out, model, ns):
     m = cl[c, C_B1] - b0
     kind = cl[c, C_KIND]
     if kind == KIND_SIMPLE:
-        if not _simple_block(c, n, nk, rem0, every, h, bs, scr, acc, zwb, etb, wb, linv, out,
+        if not _simple_block(c, n, nk, rem0, o0, every, h, bs, scr, acc, zwb, etb, wb, linv, out,
                              bf, cl, cb_idx):
             return NOT_FINITE, nk, n + nk
         return OK, nk, 0
     if kind == KIND_PAIR:
-        if not _pair_block(c, n, nk, rem0, every, h, bs, escr, st, acc, zwb, etb, wb, linv,
-                           out, bf, bi, ei, lel, cl, ce_idx, ns):
+        if not _pair_block(c, n, nk, rem0, o0, every, h, bs, escr, scr, st, acc, zwb, etb, wb,
+                           linv, out, bf, bi, ei, lel, cl, ce_idx, ns):
             return NOT_FINITE, nk, n + nk
         return OK, nk, 0
     if kind == KIND_NSINGLE:
-        return _newton_single_block(c, n, nk, rem0, every, h, state, out, model)
+        return _newton_single_block(c, n, nk, rem0, o0, every, h, state, out, model)
     if kind == KIND_NPAIR:
-        return _newton_pair_block(c, n, nk, rem0, every, h, state, out, model, ns)
-    return _generic_block(c, n, nk, rem0, every, h, state, out, model, ns)
+        return _newton_pair_block(c, n, nk, rem0, o0, every, h, state, out, model, ns)
+    return _generic_block(c, n, nk, rem0, o0, every, h, state, out, model, ns)
 
 
 @njit(cache=True, inline="always", error_model="numpy")
@@ -1498,27 +1528,30 @@ def _shaft_energy(j, slot, h, wav, sf, si):
     vo = si[j, SH_VOFF] + slot + bl
     d = sf[j, SH_DELAY]
     mm = int(math.floor(d))
+    # 1-D views of the samples n - mm .. n, indexed by range variables (no negative-index
+    # fix-ups in the loop)
+    uu = wav[uo - mm:uo + 1]
+    vv = wav[vo - mm:vo + 1]
     a0 = 0.0
     a1 = 0.0
     a2 = 0.0
     a3 = 0.0
-    q = 0
-    while q + 4 <= mm + 1:
-        a0 += wav[uo - q] ** 2 + wav[vo - q] ** 2
-        a1 += wav[uo - q - 1] ** 2 + wav[vo - q - 1] ** 2
-        a2 += wav[uo - q - 2] ** 2 + wav[vo - q - 2] ** 2
-        a3 += wav[uo - q - 3] ** 2 + wav[vo - q - 3] ** 2
-        q += 4
-    while q <= mm:
-        a0 += wav[uo - q] ** 2 + wav[vo - q] ** 2
-        q += 1
-    first = wav[uo] ** 2 + wav[vo] ** 2
-    last = wav[uo - mm] ** 2 + wav[vo - mm] ** 2
+    nq = mm + 1
+    n4 = nq - nq % 4
+    for q in range(0, n4, 4):
+        a0 += uu[q] * uu[q] + vv[q] * vv[q]
+        a1 += uu[q + 1] * uu[q + 1] + vv[q + 1] * vv[q + 1]
+        a2 += uu[q + 2] * uu[q + 2] + vv[q + 2] * vv[q + 2]
+        a3 += uu[q + 3] * uu[q + 3] + vv[q + 3] * vv[q + 3]
+    for q in range(n4, nq):
+        a0 += uu[q] * uu[q] + vv[q] * vv[q]
+    first = uu[mm] * uu[mm] + vv[mm] * vv[mm]
+    last = uu[0] * uu[0] + vv[0] * vv[0]
     sacc = ((a0 + a1) + (a2 + a3)) - 0.5 * (first + last)
     frac = d - mm
     if frac > 0.0:
-        ue = frac * wav[uo - mm - 1] + (1.0 - frac) * wav[uo - mm]
-        ve = frac * wav[vo - mm - 1] + (1.0 - frac) * wav[vo - mm]
+        ue = frac * wav[uo - mm - 1] + (1.0 - frac) * uu[0]
+        ve = frac * wav[vo - mm - 1] + (1.0 - frac) * vv[0]
         sacc += 0.5 * frac * (last + ue * ue + ve * ve)
     return sf[j, SH_Z] * h * sacc
 
@@ -1541,40 +1574,65 @@ def _shaft_sample(j, slot, h, wav, sf, si):
 
 
 @njit(cache=True, error_model="numpy", _nrt=False, nogil=True)
-def _shaft_block(n, nk, rem0, every, o0, h, wav, eslot, st, out, sf, si):
-    """The shafts' mid-span torque statistics and output samples for steps n+1 .. n+nk
-    (every cluster has reached n + nk: the rings hold those steps; o0: index of the
-    block's first output sample, rem0 steps into the block)."""
+def _block_shafts(nk, rem0, o0, every, h, wav, es, eslot, eni, winb, wb, st, out, sf, si):
+    """Every shaft for the block, in one pass over its steps: the departing waves u_out =
+    omega - w_in of both ends into their rings (wb: the bodies' new speeds per step, its
+    last row zero for fixed bodies), their running integrals, and the mid-span torque's
+    statistics and output samples (o0: index of the block's first output sample, rem0
+    steps into the block). The mid-span value at step s reads the rings at s - k .. s -
+    k + 1 with k >= 1: written in this step or before."""
     o_body, o_sht, o_shw, o_elf, o_elct, o_env, o_energy = out
+    hh = 0.5 * h
     for j in range(sf.shape[0]):
+        pl = si[j, SH_END_L]  # the from end writes the u ring, the to end the v ring
+        pr = si[j, SH_END_R]
         bl = si[j, SH_LEN]
-        head = eslot[si[j, SH_END_L]]  # slot of step n + nk
-        slot = head - nk
-        if slot < 0:
-            slot += bl
         uo = si[j, SH_UOFF]
         vo = si[j, SH_VOFF]
+        slot = eslot[pl]  # slot of step n (both ends share it)
+        # 1-D views; ring indices unsigned (no negative-index fix-ups in the loop)
+        ru = wav[uo:uo + 2 * bl]
+        rv = wav[vo:vo + 2 * bl]
+        wl = wb[eni[pl, EN_LOCAL]]
+        wr = wb[eni[pr, EN_LOCAL]]
+        il = winb[pl]
+        ir = winb[pr]
+        ubl = np.uint64(bl)
+        prev_u = ru[slot]
+        prev_v = rv[slot]
+        int_u = es[pl, ES_INT]
+        int_v = es[pr, ES_INT]
         z = sf[j, SH_Z]
-        mk = si[j, SH_MID_K]
         zc0 = z * sf[j, SH_MID_C0]
         zc1 = z * sf[j, SH_MID_C1]
+        # mid-span reads for step n + 1 start k steps back (in the doubled ring: no wrap)
+        p0 = slot + 1 - si[j, SH_MID_K]
+        if p0 < 0:
+            p0 += bl
+        up0 = np.uint64(p0)
         s_sum = st[j, ST_SUM]
         s_sq = st[j, ST_SQ]
         s_lo = st[j, ST_LO]
         s_hi = st[j, ST_HI]
-        # step n + 1 onwards: consecutive in the doubled ring (no wrap inside the block)
-        slot += 1
-        if slot == bl:
-            slot = 0
-        p0 = slot - mk
-        if p0 < 0:
-            p0 += bl
         rem = rem0
         o = o0
-        u = wav[uo + p0:uo + p0 + nk + 1]  # 1-D views indexed by the range variable
-        v = wav[vo + p0:vo + p0 + nk + 1]
+        s1 = np.uint64(slot + 1)
         for k in range(nk):
-            x = zc0 * (u[k] - v[k]) + zc1 * (u[k + 1] - v[k + 1])
+            ou = wl[k] - il[k]
+            ov = wr[k] - ir[k]
+            int_u += hh * (prev_u + ou)
+            int_v += hh * (prev_v + ov)
+            prev_u = ou
+            prev_v = ov
+            q = s1 + np.uint64(k)
+            if q >= ubl:
+                q -= ubl
+            ru[q] = ou
+            ru[q + ubl] = ou
+            rv[q] = ov
+            rv[q + ubl] = ov
+            m = up0 + np.uint64(k)
+            x = zc0 * (ru[m] - rv[m]) + zc1 * (ru[m + np.uint64(1)] - rv[m + np.uint64(1)])
             s_sum += x
             s_sq += x * x
             s_hi = max(s_hi, x)
@@ -1582,13 +1640,12 @@ def _shaft_block(n, nk, rem0, every, o0, h, wav, eslot, st, out, sf, si):
             rem -= 1
             if rem == 0:
                 rem = every
-                sk = slot + k
-                if sk >= bl:
-                    sk -= bl
                 o_sht[o, j] = x
-                o_shw[o, j, 0] = wav[uo + sk]
-                o_shw[o, j, 1] = wav[vo + sk]
-                o_energy[o, 2] += _shaft_energy(j, sk, h, wav, sf, si)
+                o_shw[o, j, 0] = ou
+                o_shw[o, j, 1] = ov
+                o_shw[o, j, 2] = int_u
+                o_shw[o, j, 3] = int_v
+                o_energy[o, 2] += _shaft_energy(j, int(q), h, wav, sf, si)
                 o_env[o, j, 0] = s_lo
                 o_env[o, j, 1] = s_hi
                 if s_hi > st[j, ST_MAX]:
@@ -1598,6 +1655,15 @@ def _shaft_block(n, nk, rem0, every, o0, h, wav, eslot, st, out, sf, si):
                 s_lo = np.inf
                 s_hi = -np.inf
                 o += 1
+        slot += nk
+        if slot >= bl:
+            slot -= bl
+        eslot[pl] = slot
+        eslot[pr] = slot
+        es[pl, ES_INT] = int_u
+        es[pr, ES_INT] = int_v
+        es[pl, ES_WIN] = il[nk - 1]
+        es[pr, ES_WIN] = ir[nk - 1]
         st[j, ST_SUM] = s_sum
         st[j, ST_SQ] = s_sq
         st[j, ST_LO] = s_lo
@@ -1640,7 +1706,7 @@ def advance(target_step, dt, every, block, istate, state, out, model):
         nk = min(block, target_step - n)
         _block_arrivals(nk, wav, es, eslot, eni, enf, winb, zwb, etb, nb, any_eta)
         for c in range(ncl):
-            status, ev, fail = _cluster_block(c, n, nk, rem0, every, h, state, out, model, ns)
+            status, ev, fail = _cluster_block(c, n, nk, rem0, o0, every, h, state, out, model, ns)
             evals += ev
             if status != OK:
                 istate[I_STEP] = n
@@ -1648,14 +1714,12 @@ def advance(target_step, dt, every, block, istate, state, out, model):
                 istate[I_EVALS] = evals
                 istate[I_FAIL_STEP] = fail
                 return status
-        _block_departures(nk, rem0, every, o0, h, wav, es, eslot, eni, winb, wb, out[2])
-        _shaft_block(n, nk, rem0, every, o0, h, wav, eslot, st, out, sf, si)
+        _block_shafts(nk, rem0, o0, every, h, wav, es, eslot, eni, winb, wb, st, out, sf, si)
         n += nk
-        if nk >= rem0:  # output samples in this block
-            o0 += 1 + (nk - rem0) // every
-            rem0 = every - (nk - rem0) % every
-        else:
-            rem0 -= nk
+        rem0 -= nk  # steps from the block's end to the next output sample (no division)
+        while rem0 <= 0:
+            rem0 += every
+            o0 += 1
     for s in range(st.shape[0]):
         _fold(st, s, False)
     istate[I_STEP] = n

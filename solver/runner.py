@@ -82,7 +82,7 @@ class Run:
             j, side = eni[p, K.EN_SHAFT], eni[p, K.EN_SIDE]
             self.es[p, K.ES_WIN] = (a.sh_v0[j] - a.sh_slope[j] * taus[j] if side == 0
                                     else a.sh_u0[j] + a.sh_slope[j] * taus[j])
-        self.escr = np.zeros((ne, 9))
+        self.escr = np.zeros((ne, 10))
         self.gc = np.zeros((ne, 2), np.int64)
         nsig = ns + ne
         self.st = np.zeros((nsig, 6))
