@@ -40,7 +40,7 @@ from . import export, summary
 from .editor_panel import EditorPanel
 from .panels import ParameterPanel
 from .playback import attach as attach_playback
-from .scene import DrivelineScene
+from .scene import NO_EMPTY_BACKGROUND_JS, DrivelineScene
 from .views import PlotPanel
 from .worker import Chunking, LatestOnly, RunSpec, SolverWorker
 
@@ -241,6 +241,7 @@ class Explorer:
             server.scene.configure_environment_map(None)
         self.slider_keys_script = run_in_pages(server, SLIDER_KEYS_JS)
         """Whether the slider-key script went out (False: this viser lacks the internal)."""
+        run_in_pages(server, NO_EMPTY_BACKGROUND_JS)  # see explorer/scene.py
 
     def _build_gui(self, gui: viser.GuiApi) -> None:
         gui.main_panel.dock_right()

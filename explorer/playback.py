@@ -565,10 +565,10 @@ class Playback:
         self._last_cursor = (t, None)
 
     def _loop(self) -> None:
-        period = 1.0 / self.fps
-        cursor_period = 1.0 / self.plot_hz
         next_cursor = 0.0
         while not self._stop.is_set():
+            period = 1.0 / self.fps  # read every frame: the rates may change while playing
+            cursor_period = 1.0 / self.plot_hz if self.plot_hz > 0 else math.inf
             if not self._playing:
                 self._wake.wait(0.25)
                 self._wake.clear()

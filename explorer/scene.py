@@ -69,6 +69,36 @@ GROUND_COLOR, GROUND_MAJOR_COLOR = (215, 215, 215), (165, 165, 165)
 FILL_SKY, FILL_GROUND, FILL_INTENSITY = (235, 240, 255), (120, 112, 100), 2.0
 """Hemisphere fill light (in place of the environment map's image-based lighting)."""
 
+NO_EMPTY_BACKGROUND_JS = """
+if (!window.__wavetrainNoEmptyBackground) {
+  window.__wavetrainNoEmptyBackground = true;
+  const apply = () => {
+    const m = window.__viserMutable;
+    const mat = m && m.backgroundMaterial;
+    if (!m || !m.scene || !mat || !mat.uniforms || !mat.uniforms.enabled) return;
+    m.scene.traverse(o => {
+      if (o.material !== mat || o.__wavetrainBackground) return;
+      o.__wavetrainBackground = true;
+      Object.defineProperty(o, "visible", {configurable: true, set: () => {},
+                                           get: () => !!mat.uniforms.enabled.value});
+    });
+  };
+  apply();
+  setInterval(apply, 1000);
+}
+"""
+"""Page script: viser's background-image plane is drawn only while it shows an image.
+
+viser (1.1.1) keeps a camera-filling plane in the scene for a background image and draws
+it in every frame even without one (its fragment shader then discards every pixel). In
+software WebGL each covered pixel costs: measured in headless Chromium on this 2-core
+machine, ~7 ms of a 55 ms frame of the car at 332x800 px (synchronous renders timed in the
+page), and the car's page frame rate went from 13.1 to 15.9 fps (medians of 3 alternating
+runs). The plane's ``visible`` now follows the material's own ``enabled`` uniform, so a
+background image (``scene.set_background_image``) still shows. Sent by the explorer
+with :func:`explorer.app.run_in_pages`; it re-checks every second (a re-mounted canvas).
+"""
+
 
 # --------------------------------------------------------------------------------------
 # mesh builders (pure numpy)
