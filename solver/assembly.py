@@ -234,7 +234,9 @@ class Assembly:
     sh_back: np.ndarray  # the arriving wave's first sample lies sh_back steps back
     sh_weights: np.ndarray  # (ns, 4) its weights on 4 consecutive samples
     el_lin: np.ndarray  # (ne, 6) k, c, g_a, g_b, torque scale, gear flag (kernel L_*)
-    block: int  # steps a cluster may run ahead of the others (block_steps)
+    block: int  # steps a cluster advances per round of the schedule (skew)
+    cl_lag: np.ndarray  # cluster -> its lag behind the schedule's front [steps]
+    sh_cl: np.ndarray  # (ns, 2) clusters of each shaft's from and to ends
 
     def packed(self) -> tuple:
         """The model arrays in the packed layout of :mod:`solver.kernel` (column constants
@@ -286,8 +288,8 @@ class Assembly:
         n_ptr = np.cumsum(n_ptr)
         sf = np.column_stack([self.sh_z, self.sh_delay, 1.0 - mid_mu, mid_mu]).reshape(ns, 4)
         si = np.column_stack([self.sh_buf_off, self.sh_buf_off + 2 * self.sh_buf_len,
-                              self.sh_buf_len, mid_k, end_left,
-                              end_right]).reshape(ns, 6).astype(np.int64)
+                              self.sh_buf_len, mid_k, end_left, end_right, self.sh_cl[:, 0],
+                              self.sh_cl[:, 1]]).reshape(ns, 8).astype(np.int64)
         ne, nt = len(self.el_code), len(self.tq_code)
         ei = np.column_stack([self.el_code, self.el_a, self.el_b]).reshape(ne, 3).astype(np.int64)
         # engine harmonics whose orders are multiples k * base of one base order (k <= 64)
@@ -353,7 +355,7 @@ class Assembly:
                     simple[c] = 2
         cl = np.column_stack([self.cl_body_ptr[:-1], self.cl_body_ptr[1:], self.cl_el_ptr[:-1],
                               self.cl_el_ptr[1:], self.cl_linear, inv_off, n_ptr[:-1],
-                              n_ptr[1:], simple]).reshape(ncl, 9).astype(np.int64)
+                              n_ptr[1:], simple, self.cl_lag]).reshape(ncl, 10).astype(np.int64)
         c = np.ascontiguousarray
         return (c(bf), c(bi), c(sf), c(si), c(self.el_par), c(ei), c(self.el_lin), c(tf),
                 c(ti), c(tab), c(harm), c(self.body_tq_idx), c(cl), c(self.cl_body_idx),
@@ -369,20 +371,60 @@ class Assembly:
 MAX_BLOCK = 64
 
 
-def block_steps(back: np.ndarray, weights: np.ndarray) -> int:
-    """Steps every cluster may advance on its own (the kernel's time block).
+def look_ahead(back: np.ndarray, weights: np.ndarray) -> np.ndarray:
+    """Per shaft, how far [steps] a cluster may run ahead of the far end's departures.
 
     A shaft end reads at step s the samples s - back .. s - back + 3 (weights); the newest
-    with a non-zero weight must have been written before the block began at n, for every s
+    with a non-zero weight must have been written before a block began at n, for every s
     in the block n .. n + K - 1: K <= back - r + 1 (r: the newest weighted sample's index).
-    The shortest shaft sets it (8 steps per transit give K >= 6); at least 1, at most
-    MAX_BLOCK.
+    8 steps per transit give >= 6.
     """
-    k = MAX_BLOCK
+    out = np.zeros(len(back), np.int64)
     for j in range(len(back)):
         r = max(q for q in range(4) if weights[j, q] != 0.0) if np.any(weights[j]) else 0
-        k = min(k, int(back[j]) - r + 1)
-    return max(1, k)
+        out[j] = max(1, int(back[j]) - r + 1)
+    return out
+
+
+def block_steps(back: np.ndarray, weights: np.ndarray) -> int:
+    """Steps every cluster may advance on its own when all advance in step (the shortest
+    look-ahead); at least 1, at most MAX_BLOCK."""
+    la = look_ahead(back, weights)
+    return int(min(MAX_BLOCK, la.min())) if len(la) else MAX_BLOCK
+
+
+def skew(ends: np.ndarray, ahead: np.ndarray, n_clusters: int) -> tuple[np.ndarray, int]:
+    """Per-cluster lags [steps] and the time block of the skewed schedule (kernel.advance).
+
+    Clusters run one after another in index order, each up to `front - lag`; the front
+    advances by the block each round. For a shaft between clusters c < d (ends[j] = (c, d))
+    with look-ahead D and delta = lag_c - lag_d: d reads c's waves of this round, so delta
+    <= D; c reads d's of the round before, so block <= D + delta. Lags from the last
+    cluster backwards, lag_c = min over its shafts to later clusters of lag_d + D (a chain
+    gets delta = D: blocks of twice the shortest look-ahead); a shaft within one cluster
+    or any shaft whose delta comes out <= 0 keeps the block at D. Returns all-zero lags
+    (everything in step) when skewing gains nothing.
+    """
+    if len(ahead) == 0:
+        return np.zeros(n_clusters, np.int64), MAX_BLOCK
+    base = int(min(MAX_BLOCK, ahead.min()))
+    lag = np.zeros(n_clusters, np.int64)
+    later: list[list[tuple[int, int]]] = [[] for _ in range(n_clusters)]
+    for j, (a, b) in enumerate(ends):
+        c, d = (int(a), int(b)) if a <= b else (int(b), int(a))
+        if c != d:
+            later[c].append((d, int(ahead[j])))
+    for c in range(n_clusters - 1, -1, -1):
+        if later[c]:
+            lag[c] = min(lag[d] + dj for d, dj in later[c])
+    block = MAX_BLOCK
+    for j, (a, b) in enumerate(ends):
+        c, d = (int(a), int(b)) if a <= b else (int(b), int(a))
+        delta = int(lag[c] - lag[d]) if c != d else 0
+        block = min(block, int(ahead[j]) + delta)
+    if block <= base:
+        return np.zeros(n_clusters, np.int64), base
+    return lag - lag.min(), block
 
 
 def clusters(d: Driveline) -> list[list[int]]:
@@ -456,9 +498,21 @@ def assemble(d: Driveline, steps: Steps) -> Assembly:
     sh_back = np.where(sh_base >= 0, sh_base + 1, lin_k - 1).astype(np.int64)
     lin_w = np.column_stack([1.0 - lin_mu, lin_mu, np.zeros(ns), np.zeros(ns)]).reshape(ns, 4)
     sh_weights = np.where((sh_base >= 0)[:, None], sh_lagrange, lin_w)
-    block = block_steps(sh_back, sh_weights)
-    # each ring holds the samples a block still reads: delay + block + a margin
-    buf_len = (np.floor(delay).astype(np.int64) + block + 4) if ns else np.zeros(0, np.int64)
+    # clusters (bodies tied by massless elements), their lags and the time block
+    groups = clusters(d)
+    cluster_of = np.zeros(nb, np.int64)
+    for c, g in enumerate(groups):
+        for i in g:
+            cluster_of[i] = c
+    ahead = look_ahead(sh_back, sh_weights)
+    sh_cl = np.array([[cluster_of[sh_left[j]], cluster_of[sh_right[j]]] for j in range(ns)],
+                     np.int64).reshape(ns, 2)
+    cl_lag, block = skew(sh_cl, ahead, len(groups))
+    # each ring holds the samples still read while its two ends run up to a block plus
+    # their lag difference apart: delay + 2 blocks + the lag difference + a margin
+    buf_len = ((np.floor(delay).astype(np.int64) + 2 * block
+                + np.abs(cl_lag[sh_cl[:, 0]] - cl_lag[sh_cl[:, 1]]) + 8) if ns
+               else np.zeros(0, np.int64))
     # u ring then v ring of each shaft, each stored twice in a row (2 * buf_len)
     buf_off = (np.concatenate([[0], np.cumsum(4 * buf_len)[:-1]]).astype(np.int64) if ns
                else buf_len)
@@ -569,20 +623,16 @@ def assemble(d: Driveline, steps: Steps) -> Assembly:
     body_tq_ptr = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
     body_tq_idx = order.astype(np.int64)
 
-    groups = clusters(d)
     cl_body_ptr = [0]
     cl_body_idx: list[int] = []
     cl_el_ptr = [0]
     cl_el_idx: list[int] = []
     cl_linear = []
     local_idx = -np.ones(nb, np.int64)
-    cluster_of = np.zeros(nb, np.int64)
     for c, g in enumerate(groups):
         free = [i for i in g if not fixed[i]]
         for pos, i in enumerate(free):
             local_idx[i] = pos
-        for i in g:
-            cluster_of[i] = c
         cl_body_idx.extend(free)
         cl_body_ptr.append(len(cl_body_idx))
     members: list[list[int]] = [[] for _ in groups]
@@ -623,5 +673,5 @@ def assemble(d: Driveline, steps: Steps) -> Assembly:
         cl_el_ptr=np.array(cl_el_ptr, np.int64), cl_el_idx=np.array(cl_el_idx, np.int64),
         cl_linear=np.array(cl_linear, np.int8), local_idx=local_idx, max_cluster=max_cluster,
         cluster_of=cluster_of, sh_back=sh_back, sh_weights=sh_weights, el_lin=el_lin,
-        block=block,
+        block=block, cl_lag=cl_lag, sh_cl=sh_cl,
     )

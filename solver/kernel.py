@@ -18,20 +18,26 @@ Residual of a free body i (h = dt):
     (I(theta_bar) + sum eta Z)(w+ - w) - 2 sum eta Z (w_in+ - w_in) - h/2 (R_n + R_{n+1}) = 0
     R = M(t, theta, w) - d w - 1/2 I'(theta) w^2 - sum Z (w - 2 w_in) + sum element torques
 
-Time blocks. A wave needs at least one transit time (>= `block` + 2 steps, see
-assembly.block_steps) to cross a shaft, so every cluster can be advanced `block` steps on its
-own before the others: the waves it reads in those steps left the far ends before the block
-began. advance() therefore, per block: reads the arriving waves of every shaft end for all
-steps of the block (one vectorisable pass), advances cluster 0 for the block, then cluster 1,
-..., writes the departing waves of every shaft end, and does the shafts' own bookkeeping
-(mid-span torque, statistics, stored energy). The common cluster kinds run with their whole
-state in registers: one free body without elements (KIND_SIMPLE: linear with constant
-torques; KIND_NSINGLE: Newton, e.g. a motor rotor or a crank throw), and two free bodies joined
+Time blocks and the schedule. A wave needs at least one transit time to cross a shaft, so
+a cluster can be advanced some steps on its own: the waves it reads in them left the far ends
+earlier. Each shaft end has a look-ahead D (assembly.look_ahead: the steps it may run ahead of
+the far end's departures, about the transit time less two steps of interpolation). advance()
+runs rounds: a front moves on by `block` steps, and cluster 0, then 1, ... each read their
+ends' arriving waves, advance up to front - lag_c and write their ends' departing waves
+straight away; then every shaft does its own bookkeeping (mid-span torque, statistics, stored
+energy) up to where both its ends have got. A cluster processed later in a round reads the
+waves its neighbours wrote in that round, so lags that fall by D along a chain
+(assembly.skew) allow blocks of 2 D instead of D: half as many rounds, whose fixed costs
+count because blocks are short.
+
+The common cluster kinds run with their whole state in registers: one free body without
+elements (KIND_SIMPLE: linear with constant torques; KIND_NSINGLE: Newton, e.g. a motor rotor or a crank throw), and two free bodies joined
 by one element (KIND_PAIR: linear, the links of a chain of shafts, springs and linear
 couplings; KIND_NPAIR: Newton, a gear mesh or a non-linear coupling), with the arithmetic of
 the generic path. Results do not depend on the block length (each cluster does the same
-arithmetic in the same order; energy sums are kept per cluster and added in cluster order),
-so a run advanced in chunks is bit-for-bit the same run.
+arithmetic in the same order; energy sums are kept per cluster, and the rounds sit on a grid
+of absolute steps, so every output sample receives its contributions in the same order), so a
+run advanced in chunks is bit-for-bit the same run.
 
 Delay lines are rings of `bl` slots (one per shaft and direction), stored twice in a row
 (slot p at p and p + bl) so that the 4 consecutive samples of an interpolation never wrap.
@@ -39,7 +45,9 @@ Delay lines are rings of `bl` slots (one per shaft and direction), stored twice 
 Speed notes. Helpers take tuples of arrays (state, outputs, model) so that every call has
 fewer than 30 arguments (CPython compiles longer calls as ``f(*args)``, which numba cannot
 inline). The time loop is compiled without numba's reference counting (``_nrt=False``; it
-allocates nothing) and with ``error_model="numpy"`` (no zero-division checks).
+allocates nothing) and with ``error_model="numpy"`` (no zero-division checks). The per-round
+passes are inlined into advance(): called, their many array arguments cost more than a short
+block's loops (same-process A/B, chain10: -8 %).
 """
 
 from __future__ import annotations
@@ -70,7 +78,7 @@ S_THETA, S_OMEGA, S_ACC, S_RLAST, S_MLAST = range(5)
 W_NEW, W_ZW2, W_ETAF, W_RNEW, W_MNEW, W_OLD = range(6)
 # sf: shaft floats; si: shaft ints (u ring at SH_UOFF, v ring at SH_VOFF, each 2 * SH_LEN)
 SH_Z, SH_DELAY, SH_MID_C0, SH_MID_C1 = range(4)
-SH_UOFF, SH_VOFF, SH_LEN, SH_MID_K, SH_END_L, SH_END_R = range(6)
+SH_UOFF, SH_VOFF, SH_LEN, SH_MID_K, SH_END_L, SH_END_R, SH_CL_L, SH_CL_R = range(8)
 # eni / enf: shaft ends (sorted by cluster); es: end state
 EN_BODY, EN_SHAFT, EN_SIDE, EN_RD, EN_WR, EN_LEN, EN_BACK, EN_LOCAL = range(8)
 EN_Z, EN_EZ, EN_C0, EN_C1, EN_C2, EN_C3 = range(6)
@@ -86,7 +94,7 @@ TF_BASE_ORDER = 2
 # tqs: per-step time-only torque factors (table value or profile; ripple)
 Q_TAB, Q_RIPPLE = range(2)
 # cl: cluster ints (bodies, elements, shaft ends: ranges into cb_idx, ce_idx, the ends)
-C_B0, C_B1, C_E0, C_E1, C_LINEAR, C_INV_OFF, C_N0, C_N1, C_KIND = range(9)
+C_B0, C_B1, C_E0, C_E1, C_LINEAR, C_INV_OFF, C_N0, C_N1, C_KIND, C_LAG = range(10)
 # cluster kinds: generic (linear step or Newton); linear: one body, two bodies and one
 # element; non-linear (Newton): one body, two bodies and one element
 KIND_GENERIC, KIND_SIMPLE, KIND_PAIR, KIND_NSINGLE, KIND_NPAIR = range(5)
@@ -503,18 +511,19 @@ def _torque_time(c, t, bi, tf, ti, tab, tqs, btq, cl, cb_idx):
                     tqs[k, Q_RIPPLE] = 1.0 + tf[k, 2] * math.sin(2.0 * math.pi * tf[k, 3] * t)
 
 
-@njit(cache=True, error_model="numpy", _nrt=False, nogil=True)
-def _block_arrivals(nk, wav, es, eslot, eni, enf, winb, zwb, etb, nb, any_eta):
-    """The waves arriving at every shaft end in each step of the block (winb[p, k]: end p,
-    step n + k -> n + k + 1) and the forcing they bring to the free bodies (zwb = sum 2 Z
-    w_in, etb = sum 2 eta Z (w_in+ - w_in), per body and step).
+@njit(cache=True, inline="always", error_model="numpy")
+def _block_arrivals(p0, p1, nk, wav, es, eslot, eni, enf, winb, zwb, etb, nb, any_eta):
+    """The waves arriving at shaft ends p0 .. p1 - 1 (one cluster's) in each step of the
+    cluster's block (winb[p, k]: end p, its step n + k -> n + k + 1) and the forcing they
+    bring to the free bodies (zwb = sum 2 Z w_in, etb = sum 2 eta Z (w_in+ - w_in), per
+    body and step).
 
-    All of them left the far ends before the block began; in the doubled rings the samples
-    of a whole block are consecutive (no wrap). A body's ends are consecutive (assembly
-    sorts them): the first one sets the body's rows, the others add to them, so rows of
-    bodies without shaft ends stay zero (and etb stays zero when no shaft has end
+    All of them left the far ends before (advance: the schedule); in the doubled rings the
+    samples of a whole block are consecutive (no wrap). A body's ends are consecutive
+    (assembly sorts them): the first one sets the body's rows, the others add to them, so
+    rows of bodies without shaft ends stay zero (and etb stays zero when no shaft has end
     damping)."""
-    for p in range(eni.shape[0]):
+    for p in range(p0, p1):
         i0 = eslot[p] - eni[p, EN_BACK]
         if i0 < 0:
             i0 += eni[p, EN_LEN]
@@ -1573,112 +1582,141 @@ def _shaft_sample(j, slot, h, wav, sf, si):
     return torque, _shaft_energy(j, slot, h, wav, sf, si)
 
 
-@njit(cache=True, error_model="numpy", _nrt=False, nogil=True)
-def _block_shafts(nk, rem0, o0, every, h, wav, es, eslot, eni, winb, wb, st, out, sf, si):
-    """Every shaft for the block, in one pass over its steps: the departing waves u_out =
-    omega - w_in of both ends into their rings (wb: the bodies' new speeds per step, its
-    last row zero for fixed bodies), their running integrals, and the mid-span torque's
-    statistics and output samples (o0: index of the block's first output sample, rem0
-    steps into the block). The mid-span value at step s reads the rings at s - k .. s -
-    k + 1 with k >= 1: written in this step or before."""
-    o_body, o_sht, o_shw, o_elf, o_elct, o_env, o_energy = out
+@njit(cache=True, inline="always", error_model="numpy")
+def _block_departures(p0, p1, nk, rem0, o0, every, h, wav, es, eslot, eni, winb, wb, o_shw):
+    """Departing waves u_out = omega - w_in of shaft ends p0 .. p1 - 1 (one cluster's) for
+    its block (wb: the bodies' new speeds per step; its last row is zero, for fixed bodies)
+    into their rings; the wave integrals and their output samples (o0: index of the
+    block's first output sample, rem0 steps into the block)."""
     hh = 0.5 * h
-    for j in range(sf.shape[0]):
-        pl = si[j, SH_END_L]  # the from end writes the u ring, the to end the v ring
-        pr = si[j, SH_END_R]
-        bl = si[j, SH_LEN]
-        uo = si[j, SH_UOFF]
-        vo = si[j, SH_VOFF]
-        slot = eslot[pl]  # slot of step n (both ends share it)
-        # 1-D views; ring indices unsigned (no negative-index fix-ups in the loop)
-        ru = wav[uo:uo + 2 * bl]
-        rv = wav[vo:vo + 2 * bl]
-        wl = wb[eni[pl, EN_LOCAL]]
-        wr = wb[eni[pr, EN_LOCAL]]
-        il = winb[pl]
-        ir = winb[pr]
+    for p in range(p0, p1):
+        i = eni[p, EN_LOCAL]
+        bl = eni[p, EN_LEN]
+        wr = eni[p, EN_WR]
+        j = eni[p, EN_SHAFT]
+        col = 2 + eni[p, EN_SIDE]
+        slot = eslot[p]
+        # 1-D views; the ring index unsigned (no negative-index fix-ups in the loop)
+        ring = wav[wr:wr + 2 * bl]
+        wbi = wb[i]
+        wi = winb[p]
         ubl = np.uint64(bl)
-        prev_u = ru[slot]
-        prev_v = rv[slot]
-        int_u = es[pl, ES_INT]
-        int_v = es[pr, ES_INT]
-        z = sf[j, SH_Z]
-        zc0 = z * sf[j, SH_MID_C0]
-        zc1 = z * sf[j, SH_MID_C1]
-        # mid-span reads for step n + 1 start k steps back (in the doubled ring: no wrap)
-        p0 = slot + 1 - si[j, SH_MID_K]
-        if p0 < 0:
-            p0 += bl
-        up0 = np.uint64(p0)
-        s_sum = st[j, ST_SUM]
-        s_sq = st[j, ST_SQ]
-        s_lo = st[j, ST_LO]
-        s_hi = st[j, ST_HI]
+        prev = ring[slot]
+        integ = es[p, ES_INT]
         rem = rem0
         o = o0
         s1 = np.uint64(slot + 1)
         for k in range(nk):
-            ou = wl[k] - il[k]
-            ov = wr[k] - ir[k]
-            int_u += hh * (prev_u + ou)
-            int_v += hh * (prev_v + ov)
-            prev_u = ou
-            prev_v = ov
+            out = wbi[k] - wi[k]
+            integ += hh * (prev + out)
+            prev = out
             q = s1 + np.uint64(k)
             if q >= ubl:
                 q -= ubl
-            ru[q] = ou
-            ru[q + ubl] = ou
-            rv[q] = ov
-            rv[q + ubl] = ov
-            m = up0 + np.uint64(k)
-            x = zc0 * (ru[m] - rv[m]) + zc1 * (ru[m + np.uint64(1)] - rv[m + np.uint64(1)])
-            s_sum += x
-            s_sq += x * x
-            s_hi = max(s_hi, x)
-            s_lo = min(s_lo, x)
+            ring[q] = out
+            ring[q + ubl] = out
             rem -= 1
             if rem == 0:
                 rem = every
-                o_sht[o, j] = x
-                o_shw[o, j, 0] = ou
-                o_shw[o, j, 1] = ov
-                o_shw[o, j, 2] = int_u
-                o_shw[o, j, 3] = int_v
-                o_energy[o, 2] += _shaft_energy(j, int(q), h, wav, sf, si)
-                o_env[o, j, 0] = s_lo
-                o_env[o, j, 1] = s_hi
-                if s_hi > st[j, ST_MAX]:
-                    st[j, ST_MAX] = s_hi
-                if s_lo < st[j, ST_MIN]:
-                    st[j, ST_MIN] = s_lo
-                s_lo = np.inf
-                s_hi = -np.inf
+                o_shw[o, j, col] = integ
                 o += 1
         slot += nk
         if slot >= bl:
             slot -= bl
-        eslot[pl] = slot
-        eslot[pr] = slot
-        es[pl, ES_INT] = int_u
-        es[pr, ES_INT] = int_v
-        es[pl, ES_WIN] = il[nk - 1]
-        es[pr, ES_WIN] = ir[nk - 1]
-        st[j, ST_SUM] = s_sum
-        st[j, ST_SQ] = s_sq
-        st[j, ST_LO] = s_lo
-        st[j, ST_HI] = s_hi
+        eslot[p] = slot
+        es[p, ES_INT] = integ
+        es[p, ES_WIN] = wi[nk - 1]
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _shaft_stats(j, slot, nk, rem0, o0, every, h, wav, st, out, sf, si):
+    """Shaft j's mid-span torque statistics and output samples (departing waves, stored
+    energy) for its steps n + 1 .. n + nk (slot: its rings' slot of step n; both ends
+    have reached n + nk: the rings hold those steps). Returns the slot of n + nk."""
+    o_body, o_sht, o_shw, o_elf, o_elct, o_env, o_energy = out
+    bl = si[j, SH_LEN]
+    ru = wav[si[j, SH_UOFF]:si[j, SH_UOFF] + 2 * bl]  # 1-D views of the doubled rings
+    rv = wav[si[j, SH_VOFF]:si[j, SH_VOFF] + 2 * bl]
+    z = sf[j, SH_Z]
+    zc0 = z * sf[j, SH_MID_C0]
+    zc1 = z * sf[j, SH_MID_C1]
+    s_sum = st[j, ST_SUM]
+    s_sq = st[j, ST_SQ]
+    s_lo = st[j, ST_LO]
+    s_hi = st[j, ST_HI]
+    # step n + 1 onwards: consecutive in the doubled ring (no wrap inside the block)
+    s1 = slot + 1
+    if s1 == bl:
+        s1 = 0
+    p0 = s1 - si[j, SH_MID_K]
+    if p0 < 0:
+        p0 += bl
+    u = ru[p0:p0 + nk + 1]
+    v = rv[p0:p0 + nk + 1]
+    rem = rem0
+    o = o0
+    for k in range(nk):
+        x = zc0 * (u[k] - v[k]) + zc1 * (u[k + 1] - v[k + 1])
+        s_sum += x
+        s_sq += x * x
+        s_hi = max(s_hi, x)
+        s_lo = min(s_lo, x)
+        rem -= 1
+        if rem == 0:
+            rem = every
+            sk = s1 + k
+            if sk >= bl:
+                sk -= bl
+            o_sht[o, j] = x
+            o_shw[o, j, 0] = ru[sk]
+            o_shw[o, j, 1] = rv[sk]
+            o_energy[o, 2] += _shaft_energy(j, sk, h, wav, sf, si)
+            o_env[o, j, 0] = s_lo
+            o_env[o, j, 1] = s_hi
+            if s_hi > st[j, ST_MAX]:
+                st[j, ST_MAX] = s_hi
+            if s_lo < st[j, ST_MIN]:
+                st[j, ST_MIN] = s_lo
+            s_lo = np.inf
+            s_hi = -np.inf
+            o += 1
+    st[j, ST_SUM] = s_sum
+    st[j, ST_SQ] = s_sq
+    st[j, ST_LO] = s_lo
+    st[j, ST_HI] = s_hi
+    slot += nk
+    if slot >= bl:
+        slot -= bl
+    return slot
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _next_output(rem0, o0, nk, every):
+    """(steps to the next output sample, its index) nk steps on (no division)."""
+    rem0 -= nk
+    while rem0 <= 0:
+        rem0 += every
+        o0 += 1
+    return rem0, o0
 
 
 @njit(cache=True, error_model="numpy", _nrt=False, nogil=True)
-def advance(target_step, dt, every, block, istate, state, out, model):
+def advance(target_step, dt, every, block, istate, state, out, model, prog):
     """Advance the state from step istate[I_STEP] to `target_step`. Returns a status code.
 
     state: (bs, wav, es, eslot, escr, gc, st, acc, scr, resid, jac, tqs, linv, winb, zwb,
     etb, wb) -- scr (nb, 6), resid (max_cluster,), jac (max_cluster, max_cluster), tqs
     (nt, 2), winb (shaft ends, block), zwb, etb (nb, block), wb (nb + 1, block) are
-    scratch (wb's last row must stay zero); eslot is recomputed here. out: (o_body, o_sht, o_shw, o_elf, o_elct, o_env, o_energy).
-    model: Assembly.packed(). block: steps a cluster may run ahead (assembly.block_steps).
+    scratch (wb's last row must stay zero); eslot is recomputed here. out: (o_body, o_sht,
+    o_shw, o_elf, o_elct, o_env, o_energy). model: Assembly.packed(). block: steps per
+    round (assembly.skew). prog (clusters + shafts, 4): scratch for the schedule.
+
+    The schedule: a front advances by `block` steps per round on a grid fixed in absolute
+    steps; in each round cluster c (in index order) reads its ends' arriving waves,
+    advances up to front - lag_c and writes its ends' departing waves; then every shaft
+    whose two ends have both moved on does its statistics. Every output sample therefore
+    receives its cluster and shaft contributions in the same order however the run is cut
+    into calls (a chunked run is bit for bit the same run).
     """
     (bs, wav, es, eslot, escr, gc, st, acc, scr, resid, jac, tqs, linv, winb, zwb, etb,
      wb) = state
@@ -1694,7 +1732,6 @@ def advance(target_step, dt, every, block, istate, state, out, model):
         if bi[i, B_FIXED] == 1:
             scr[i, W_NEW] = 0.0
             scr[i, W_OLD] = 0.0
-    status = OK
     nb = bs.shape[0]
     any_eta = False
     for p in range(eni.shape[0]):
@@ -1702,29 +1739,61 @@ def advance(target_step, dt, every, block, istate, state, out, model):
             any_eta = True
     rem0 = every - n % every  # steps to the next output sample
     o0 = (n + rem0) // every  # its index
-    while n < target_step:
-        nk = min(block, target_step - n)
-        _block_arrivals(nk, wav, es, eslot, eni, enf, winb, zwb, etb, nb, any_eta)
+    for c in range(ncl):  # (step reached, steps to the next output, its index)
+        prog[c, 0] = n
+        prog[c, 1] = rem0
+        prog[c, 2] = o0
+    for j in range(ns):  # the same, and the rings' slot of the step reached
+        prog[ncl + j, 0] = n
+        prog[ncl + j, 1] = rem0
+        prog[ncl + j, 2] = o0
+        prog[ncl + j, 3] = n % si[j, SH_LEN]
+    front = (n // block) * block
+    while True:
+        front += block
+        done = True
         for c in range(ncl):
-            status, ev, fail = _cluster_block(c, n, nk, rem0, o0, every, h, state, out, model, ns)
-            evals += ev
-            if status != OK:
-                istate[I_STEP] = n
-                istate[I_CLUSTER] = c
-                istate[I_EVALS] = evals
-                istate[I_FAIL_STEP] = fail
-                return status
-        _block_shafts(nk, rem0, o0, every, h, wav, es, eslot, eni, winb, wb, st, out, sf, si)
-        n += nk
-        rem0 -= nk  # steps from the block's end to the next output sample (no division)
-        while rem0 <= 0:
-            rem0 += every
-            o0 += 1
+            nc = prog[c, 0]
+            goal = min(target_step, front - cl[c, C_LAG])
+            if goal > nc:
+                nk = goal - nc
+                r0 = prog[c, 1]
+                oc = prog[c, 2]
+                _block_arrivals(cl[c, C_N0], cl[c, C_N1], nk, wav, es, eslot, eni, enf, winb,
+                                zwb, etb, nb, any_eta)
+                status, ev, fail = _cluster_block(c, nc, nk, r0, oc, every, h, state, out,
+                                                  model, ns)
+                evals += ev
+                if status != OK:
+                    istate[I_STEP] = nc
+                    istate[I_CLUSTER] = c
+                    istate[I_EVALS] = evals
+                    istate[I_FAIL_STEP] = fail
+                    return status
+                _block_departures(cl[c, C_N0], cl[c, C_N1], nk, r0, oc, every, h, wav, es,
+                                  eslot, eni, winb, wb, out[2])
+                prog[c, 0] = goal
+                prog[c, 1], prog[c, 2] = _next_output(r0, oc, nk, every)
+            if prog[c, 0] < target_step:
+                done = False
+        for j in range(ns):
+            nj = prog[ncl + j, 0]
+            goal = min(prog[si[j, SH_CL_L], 0], prog[si[j, SH_CL_R], 0])
+            if goal > nj:
+                nk = goal - nj
+                r0 = prog[ncl + j, 1]
+                oj = prog[ncl + j, 2]
+                prog[ncl + j, 3] = _shaft_stats(j, prog[ncl + j, 3], nk, r0, oj, every, h, wav,
+                                                st, out, sf, si)
+                prog[ncl + j, 0] = goal
+                prog[ncl + j, 1], prog[ncl + j, 2] = _next_output(r0, oj, nk, every)
+        if done:
+            break
     for s in range(st.shape[0]):
         _fold(st, s, False)
-    istate[I_STEP] = n
+    istate[I_STEP] = target_step if target_step > n else n
     istate[I_EVALS] = evals
-    return status
+    return OK
 
 
 @njit(cache=True, error_model="numpy")

@@ -115,6 +115,7 @@ class Run:
         self.o_env[0, :, 0] = first
         self.o_env[0, :, 1] = first
         mc = a.max_cluster
+        self._prog = np.zeros((len(cl) + ns, 4), np.int64)  # the kernel's schedule
         blk = a.block
         self._state = (self.bs, self.wav, self.es, np.zeros(len(eni), np.int64), self.escr,
                        self.gc, self.st, self.acc, np.zeros((nb, 6)), np.zeros(mc),
@@ -165,7 +166,7 @@ class Run:
         t0 = _time.perf_counter()
         status = kernel.advance(target, self.steps.time_step, self.steps.output_every,
                                 self.asm.block, self.istate, self._state, self._out,
-                                self._model)
+                                self._model, self._prog)
         self.wall_time += _time.perf_counter() - t0
         if status != kernel.OK:
             self._raise(status)
