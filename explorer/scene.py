@@ -558,11 +558,8 @@ class DrivelineScene:
                 self._add_connector(c)
             self._add_drums()
             self._add_contacts(lay)
-            for name in lay.element_names():
-                position, anchor = lay.label(name)
-                self._labels.append(sc.add_label(
-                    f"/driveline/labels/{name}", name, position=position,
-                    anchor=anchor, font_screen_scale=0.7, visible=self._labels_visible))
+            if self._labels_visible:
+                self._add_labels(lay)
         self._set_camera(reframe)
         if self.on_show is not None:
             self.on_show(driveline)
@@ -852,11 +849,29 @@ class DrivelineScene:
                 self._selection.remove()
                 self._selection = None
 
+    def _add_labels(self, lay: geometry.Layout) -> None:
+        for name in lay.element_names():
+            position, anchor = lay.label(name)
+            self._labels.append(self._scene.add_label(
+                f"/driveline/labels/{name}", name, position=position,
+                anchor=anchor, font_screen_scale=0.7))
+
     def show_labels(self, visible: bool) -> None:
+        """Element names on or off. Off removes the label nodes instead of hiding them:
+        viser draws all labels of a scene as instanced quads, and hidden ones still cost
+        software WebGL (the car's 40 hidden labels, 275 glyph quads: ~7 ms of a ~55 ms
+        frame, synchronous renders timed in the page)."""
         self._labels_visible = visible
         with self._lock:
-            for h in self._labels:
-                h.visible = visible
+            if visible and not self._labels and self.layout is not None:
+                self._add_labels(self.layout)
+            elif not visible:
+                for h in self._labels:
+                    try:
+                        h.remove()
+                    except Exception:
+                        pass
+                self._labels.clear()
 
     def frame(self, client: Any = None) -> None:
         """Point the camera of `client` (default: every open tab) at the whole driveline,

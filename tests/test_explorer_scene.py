@@ -153,6 +153,9 @@ class _FakeHandle:
     def on_click(self, cb) -> None:
         pass
 
+    def remove(self) -> None:
+        object.__setattr__(self, "removed", True)
+
 
 def test_scene_lights_itself_without_the_environment_map() -> None:
     fake = _FakeScene()
@@ -199,26 +202,33 @@ def test_scene_draws_the_car_in_few_meshes() -> None:
 def test_labels_default_on_small_off_large_drivelines() -> None:
     """Labels start on for the locomotive (19 elements) and off for the car (40: the names
     crowd over the crankshaft); a parameter change keeps the user's choice, another
-    driveline gets its own default."""
+    driveline gets its own default. Labels that are off are not in the scene at all
+    (hidden labels still cost software WebGL)."""
     fake = _FakeScene()
     sc = S.DrivelineScene(fake, server=None)
     loco = solver.load(Path(ASSETS[0]).parent / "locomotive.toml")
     car = solver.load(Path(ASSETS[0]).parent / "car.toml")
     assert len(G.layout(loco).element_names()) <= S.LABELS_MAX < len(G.layout(car).element_names())
 
-    def label_visibility() -> set[bool]:
-        return {kw["visible"] for m, n, kw in fake.calls[start:] if m == "add_label"}
+    def labels_added() -> int:
+        return sum(1 for m, n, kw in fake.calls[start:] if m == "add_label")
 
+    n_car = len(G.layout(car).element_names())
     start = len(fake.calls)
     sc.show(car)
-    assert sc.labels_visible is False and label_visibility() == {False}
+    assert sc.labels_visible is False and labels_added() == 0
     sc.show_labels(True)
+    assert labels_added() == n_car and len(sc._labels) == n_car
     start = len(fake.calls)
     sc.show(car.with_changes({"stage1.backlash": 0.0}))  # same elements: kept
-    assert sc.labels_visible is True and label_visibility() == {True}
+    assert sc.labels_visible is True and labels_added() == n_car
+    handles = list(sc._labels)
+    sc.show_labels(False)
+    assert sc._labels == [] and all(getattr(h, "removed", False) for h in handles)
+    sc.show_labels(True)
     start = len(fake.calls)
     sc.show(loco)
-    assert sc.labels_visible is True and label_visibility() == {True}
+    assert sc.labels_visible is True and labels_added() == len(G.layout(loco).element_names())
 
 
 def test_parameter_folder_of_a_picked_element() -> None:
