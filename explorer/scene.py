@@ -64,7 +64,11 @@ frame. The "labels" checkbox turns them on."""
 PIN_COLOR = (200, 60, 50)
 GROUND = "lines"
 """The floor: "lines" (line segments), "grid" (viser's grid shader) or "" (none)."""
-GROUND_CELL, GROUND_MAJOR, GROUND_MARGIN = 0.1, 0.5, 0.2
+GROUND_CELL, GROUND_MAJOR, GROUND_MARGIN = 0.25, 1.0, 0.2
+"""Floor lines every GROUND_CELL metres, darker every GROUND_MAJOR. Each line is a quad
+of viser's fat-line shader that software WebGL rasterises along its whole length: the
+car's floor at 0.1 m (52 lines) cost ~11 ms of a ~48 ms frame (synchronous renders timed
+in the page), at 0.25 m it has 23."""
 GROUND_COLOR, GROUND_MAJOR_COLOR = (215, 215, 215), (165, 165, 165)
 FILL_SKY, FILL_GROUND, FILL_INTENSITY = (235, 240, 255), (120, 112, 100), 2.0
 """Hemisphere fill light (in place of the environment map's image-based lighting)."""
