@@ -54,12 +54,27 @@ JS_SCREEN = """(p) => {
 }"""
 
 JS_FPS = """(ms) => new Promise(resolve => {
-  let n = 0, worst = 0; const t0 = performance.now(); let last = t0;
+  // Over `ms`: requestAnimationFrame callbacks (the page's frame rate), WebGL renders of
+  // the 3D view (three.js's render counter, viser's __viserTestpoints.rendererInfo) and,
+  // of those, the frames that drew a new pose (the first shaft segment's instance matrix
+  // changed since the previous frame): what the user sees move.
+  const m = window.__viserMutable;
+  const info = window.__viserTestpoints && window.__viserTestpoints.rendererInfo;
+  let mesh = null;
+  const shafts = m && m.nodeRefFromName && m.nodeRefFromName['/driveline/shafts'];
+  if (shafts) shafts.traverse(o => { if (!mesh && typeof o.getMatrixAt === 'function') mesh = o; });
+  const key = () => { if (!mesh) return null; const e = mesh.getMatrixAt(0).elements; return e[5] + ',' + e[6]; };
+  const renders = () => info ? info.render.frame : 0;
+  let n = 0, fresh = 0, worst = 0; const t0 = performance.now(); let last = t0;
+  const r0 = renders(); let lastRender = r0, lastKey = key();
   function tick(now) {
     n++; worst = Math.max(worst, now - last); last = now;
+    const r = renders(), k = key();
+    if (r !== lastRender && k !== lastKey) fresh++;
+    lastRender = r; lastKey = k;
     if (now - t0 < ms) { requestAnimationFrame(tick); return; }
-    const c = window.__viserMutable && window.__viserMutable.canvas;
-    resolve({fps: 1000 * n / (now - t0), worst: worst,
+    const c = m && m.canvas, s = (now - t0) / 1000;
+    resolve({fps: n / s, renders: (renders() - r0) / s, fresh: fresh / s, worst: worst,
              canvas: c ? [c.width, c.height] : [0, 0]});
   }
   requestAnimationFrame(tick);
@@ -395,17 +410,26 @@ LOADED = 50.0
 """% of one core used by other processes while the fps is measured above which the
 machine counts as too loaded to judge the page's frame rate."""
 FPS_FLOOR = 8.0
-"""Page frame rate [fps] below which the animation counts as broken (the budget itself,
-20 fps, is measured and reported; see test_animation_budget_car)."""
+"""Frames with a new pose drawn per second below which the animation counts as broken
+(the issue's 20 fps is measured and reported; see test_animation_budget_car)."""
+JS_BACKGROUND_SHOWN = """() => {
+  // Is viser's background-image plane drawn (explorer.scene.NO_EMPTY_BACKGROUND_JS hides
+  // it while there is no background image)?
+  const m = window.__viserMutable; let shown = null;
+  m.scene.traverse(o => { if (o.material && o.material === m.backgroundMaterial) shown = o.visible; });
+  return shown;
+}"""
 
 
 def test_animation_budget_car(browser, page) -> None:
     """The car animating in a page of an explorer started as ``python -m explorer
     --no-envmap`` starts it (the test switch; otherwise default settings): scene loop
-    > 20 frames/s, server CPU < 25 % of one core, and the page frame rate
-    (requestAnimationFrame) measured, written to test-artifacts/scene-budget.txt (the
-    issue's budget: >= 20 fps) and held above FPS_FLOOR. With the environment map (the user's default) software WebGL draws the
-    car at ~4 fps: its image-based lighting costs ~0.6 us per covered pixel."""
+    > 20 frames/s, server CPU < 25 % of one core, viser's empty background plane not
+    drawn, and the page's frame rate measured three ways (requestAnimationFrame, WebGL
+    renders, renders of a new pose), written to test-artifacts/scene-budget.txt (the
+    issue's budget: >= 20 fps) and the frames with a new pose held above FPS_FLOOR. With
+    the environment map (the user's default) software WebGL draws the car at ~4 fps: its
+    image-based lighting costs ~0.6 us per covered pixel."""
     psutil = pytest.importorskip("psutil")
     from explorer.cli import start
 
@@ -418,6 +442,7 @@ def test_animation_budget_car(browser, page) -> None:
         ctx, pg = _open(browser, app, {"width": 1280, "height": 800})
         try:
             time.sleep(3.0)
+            background = pg.evaluate(JS_BACKGROUND_SHOWN)
             app.playback.play()
             time.sleep(2.0)
             meter = CpuMeter(psutil)
@@ -432,26 +457,32 @@ def test_animation_budget_car(browser, page) -> None:
     finally:
         app.stop()
         app.server.stop()
-    fps = r["fps"]
+    fps, drawn, fresh = r["fps"], r["renders"], r["fresh"]
     line = (f"car animating (1280x800 window, 3D canvas {r['canvas'][0]}x{r['canvas'][1]} px): "
-            f"page {fps:.1f} fps (worst frame {r['worst']:.0f} ms), scene loop "
-            f"{loop_fps:.1f} frames/s; CPU % of one core: server {cpu['server']:.0f}, "
+            f"page {fps:.1f} fps (worst frame {r['worst']:.0f} ms), WebGL renders {drawn:.1f}/s, "
+            f"of them with a new pose {fresh:.1f}/s; scene loop {loop_fps:.1f} frames/s; "
+            f"CPU % of one core: server {cpu['server']:.0f}, "
             f"chromium gpu {cpu.get('gpu', 0):.0f} renderer {cpu.get('renderer', 0):.0f}, "
             f"other processes {cpu['other']:.0f}")
     print("\n" + line)
     (ROOT / "test-artifacts").mkdir(exist_ok=True)
     (ROOT / "test-artifacts" / "scene-budget.txt").write_text(line + "\n")
+    assert background is False
     assert loop_fps > 20
     assert cpu["server"] < 25
-    # The issue's 20 fps is a speed target, reported here and in the closing notes, not a
-    # pass/fail line: on this 2-core VM the page rate of one and the same build moved
-    # between 17 and 31 fps within minutes with nothing else running (alternating A/B runs),
-    # so an assertion at 20 would fail at random. The floor catches what breaks: a page that
-    # stops animating, or a scene back at the environment map's cost (~4 fps).
-    if fps < FPS_FLOOR and cpu["other"] > LOADED:
+    # The metric is what the user sees move: WebGL renders that drew a new pose. (rAF
+    # callbacks and renders are the same number while playing: every rAF renders, viser
+    # keeps rendering for 250 ms after each scene update; a new pose is one of them.)
+    # The issue's 20 fps is a speed target, reported here, not a pass/fail line: this
+    # 2-core VM's speed varies up to 1.8x and other jobs share it, and the same build
+    # measured 12-20 fps (idle machine: 15-20) in alternating runs; the page's frame is
+    # software WebGL (SwiftShader) finishing the 3D view before the compositor reads it
+    # back (see docs/explorer.md). The floor catches what breaks: a page that stops
+    # animating, or a scene back at the environment map's cost (~4 fps).
+    if fresh < FPS_FLOOR and cpu["other"] > LOADED:
         pytest.skip(f"machine too loaded to judge the frame rate: other processes used "
-                    f"{cpu['other']:.0f} % of a core; the car rendered at {fps:.1f} fps")
-    assert fps >= FPS_FLOOR
+                    f"{cpu['other']:.0f} % of a core; the car drew {fresh:.1f} new poses/s")
+    assert fresh >= FPS_FLOOR
 
 
 @pytest.mark.parametrize("preset", ["locomotive", "car"])
