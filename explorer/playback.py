@@ -128,6 +128,108 @@ def fast_result(result: Any) -> Any:
         return result
 
 
+class ShaftField:
+    """Twist and shear stress along every shaft at once, for one frame.
+
+    ``Result.twist`` / ``shear_stress`` interpolate each shaft's departing waves (and their
+    running integrals) at the points' retarded times with a handful of numpy calls per
+    shaft: ~0.3 ms a shaft, most of a frame's server time for the car (11 shafts, 30
+    frames/s). Here the points of all shafts are one flat array and each wave column is
+    read by one gather on the uniform output grid: the same interpolation (linear between
+    output samples; before t = 0 the initial steady state, as ``Result._wave``), checked
+    against ``Result`` when built. Raises if the result has no wave history to read.
+    """
+
+    def __init__(self, result: Any, counts: dict[str, int]) -> None:
+        run = result._run
+        a = run.asm
+        d = result.driveline
+        self.names = list(counts)
+        index = {sh.name: j for j, sh in enumerate(d.shafts)}
+        js, xs, sizes = [], [], []
+        for name in self.names:
+            j = index[name]
+            n = int(counts[name])
+            js.append(np.full(n, j))
+            xs.append(np.linspace(0.0, d.shafts[j].length, n))
+            sizes.append(n)
+        self.sizes = sizes
+        self.j = np.concatenate(js) if js else np.zeros(0, int)
+        x = np.concatenate(xs) if xs else np.zeros(0)
+        sh = d.shafts
+        speed = np.array([sh[j].wave_speed for j in range(len(sh))])[self.j]
+        length = np.array([sh[j].length for j in range(len(sh))])[self.j]
+        self.du = x / speed  # retarded times: u at t - x/a, v at t - (l - x)/a
+        self.dv = (length - x) / speed
+        self.tau = np.array([sh[j].transit_time for j in range(len(sh))])[self.j]
+        self.z = np.array([sh[j].impedance for j in range(len(sh))])[self.j]
+        self.tz = self.z * np.array([sh[j].diameter / 2 / sh[j].polar_moment
+                                     for j in range(len(sh))])[self.j]
+        self.u0 = np.asarray(a.sh_u0, float)[self.j]
+        self.v0 = np.asarray(a.sh_v0, float)[self.j]
+        self.slope = np.asarray(a.sh_slope, float)[self.j]
+        n_out = result._n
+        # (shaft, column, sample) contiguous: u, v and their running integrals U, V
+        self.w = np.ascontiguousarray(np.asarray(run.o_shw)[:n_out].transpose(1, 2, 0))
+        self.dt = float(result.output_step)
+        self.last = n_out - 1
+        self.tmax = float(result.t[-1])
+        self.starts = np.cumsum([0] + sizes)
+        self.ramps = [np.linspace(0.0, 1.0, n) for n in sizes]  # 0 .. 1 along each shaft
+        self.rounding = 0.0, 0.0  # (twist, stress) tolerances of the check below
+        # the same numbers as Result's, to rounding: the twist is a difference of two
+        # interpolated running integrals (angles), so its rounding scales with theirs
+        t = 0.37 * self.tmax
+        tw, st = self.at(t)
+        # (and a stress is Z (u - v) of two nearly equal waves: its rounding scales with
+        # the waves')
+        wmax = float(np.max(np.abs(self.w))) if self.w.size else 0.0
+        sc_t = 1e-12 * max(1.0, wmax)
+        sc_s = 1e-12 * max(1.0, float(np.max(self.tz, initial=0.0)) * wmax)
+        for k, name in enumerate(self.names):
+            ref_t = result.twist(name, t, sizes[k])[1]
+            ref_s = result.shear_stress(name, t, sizes[k])[1]
+            if (np.max(np.abs(tw[k] - ref_t)) > sc_t
+                    or np.max(np.abs(st[k] - ref_s)) > sc_s):
+                raise ValueError(f"shaft field differs from Result for {name}")
+        self.rounding = sc_t, sc_s
+
+    def _col(self, col: int, s: np.ndarray) -> np.ndarray:
+        p = s / self.dt
+        i = np.clip(np.floor(p).astype(np.int64), 0, max(self.last - 1, 0))
+        f = np.clip(p - i, 0.0, 1.0)
+        i1 = np.minimum(i + 1, self.last)
+        return self.w[self.j, col, i] * (1.0 - f) + self.w[self.j, col, i1] * f
+
+    def at(self, t: float) -> tuple[list[np.ndarray], list[np.ndarray]]:
+        """(twist [rad] from each shaft's from end, shear stress [Pa]) at the points of each
+        shaft (in ``names`` order) at time t."""
+        t = float(min(max(t, 0.0), self.tmax))
+        su = t - self.du
+        sv = t - self.dv
+        u = self._col(0, su)
+        v = self._col(1, sv)
+        uu = self._col(2, su)
+        vv = self._col(3, sv)
+        if t < float(np.max(self.tau)):  # points whose retarded time is before t = 0
+            for s_, base, sign, col_v, col_i in ((su, self.u0, -1.0, u, uu),
+                                                (sv, self.v0, 1.0, v, vv)):
+                before = s_ < 0
+                if before.any():
+                    sl = sign * self.slope
+                    sc = np.maximum(s_, -self.tau)
+                    col_v[before] = (base + sl * sc)[before]
+                    integ = base * s_ + 0.5 * sl * sc * sc + sl * (-self.tau) * np.minimum(
+                        s_ + self.tau, 0)
+                    col_i[before] = integ[before]
+        twist, stress = [], []
+        for k in range(len(self.names)):
+            a, b = self.starts[k], self.starts[k + 1]
+            twist.append((uu[a:b] - uu[a]) + (vv[a:b] - vv[a]))
+            stress.append(self.tz[a:b] * (u[a:b] - v[a:b]))
+        return twist, stress
+
+
 class Motion:
     """Vibratory angles of a result, at any time.
 
@@ -199,6 +301,39 @@ class Motion:
             ang = ang - (m0 + (m1 - m0) * np.linspace(0.0, 1.0, n))
         return ang
 
+    def along_shafts(self, t: float, counts: dict[str, int], *,
+                     oscillation_only: bool = False, stress: bool = False
+                     ) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray] | None]:
+        """:meth:`shaft` (and :meth:`stress` when `stress`) of every shaft in `counts` (name
+        -> points) at once: one :class:`ShaftField` per frame instead of a few numpy calls
+        per shaft (the per-shaft methods when the result has no wave history)."""
+        key = tuple(counts.items())
+        if getattr(self, "_field_key", None) != key:
+            self._field_key = key
+            try:
+                self._field = ShaftField(self.result, dict(counts))
+            except Exception:
+                self._field = None
+        field = self._field
+        if field is None:
+            angles = {n: self.shaft(n, t, k, oscillation_only=oscillation_only)
+                      for n, k in counts.items()}
+            return angles, ({n: self.stress(n, t, k) for n, k in counts.items()}
+                            if stress else None)
+        twist, tau = field.at(t)
+        i, j, f = self._weights(t)
+        angles = {}
+        for k, name in enumerate(field.names):
+            s = self.shafts[name]
+            a, b = self.index[s.from_], self.index[s.to]
+            ang = self.vib[a, i] * (1 - f) + self.vib[a, j] * f + twist[k]
+            if oscillation_only:
+                m0 = self.mean[a, i] * (1 - f) + self.mean[a, j] * f
+                m1 = self.mean[b, i] * (1 - f) + self.mean[b, j] * f
+                ang = ang - (m0 + (m1 - m0) * field.ramps[k])
+            angles[name] = ang
+        return angles, (dict(zip(field.names, tau)) if stress else None)
+
     def stress(self, name: str, t: float, n: int) -> np.ndarray:
         """Shear stress [Pa] at n points along shaft `name`."""
         _, tau = self.result.shear_stress(name, t, n)
@@ -208,7 +343,10 @@ class Motion:
         """Gear contact state at t: 1 drive flank, -1 coast flank, 0 in the gap."""
         i, _, _ = self._weights(t)
         j = min(i + 1, len(self.t) - 1)
-        c = np.asarray(self.result[f"{gear}.contact"])
+        cache = self.__dict__.setdefault("_contact", {})
+        c = cache.get(gear)
+        if c is None:
+            c = cache[gear] = np.asarray(self.result[f"{gear}.contact"])
         return float(c[j] if abs(c[j]) < abs(c[i]) else c[i]) if len(c) else 1.0
 
     def _stress_scale(self) -> float:

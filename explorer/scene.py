@@ -1058,12 +1058,19 @@ class DrivelineScene:
         colour = (self._frames + 1) % COLOR_EVERY == 1 or COLOR_EVERY == 1
         if colour:
             values = {}
-        for name in self._seg:
-            n = self.segments(name) + 1
-            shafts[name] = amplification * motion.shaft(name, t, n,
-                                                        oscillation_only=oscillation_only)
+        counts = {name: self.segments(name) + 1 for name in self._seg}
+        if hasattr(motion, "along_shafts") and counts:  # all shafts at once (Motion)
+            angles, tau = motion.along_shafts(t, counts, oscillation_only=oscillation_only,
+                                              stress=colour)
+            shafts = {name: amplification * a for name, a in angles.items()}
             if colour:
-                values[name] = np.abs(motion.stress(name, t, n)) / scale
+                values = {name: np.abs(v) / scale for name, v in tau.items()}
+        else:
+            for name, n in counts.items():
+                shafts[name] = amplification * motion.shaft(name, t, n,
+                                                            oscillation_only=oscillation_only)
+                if colour:
+                    values[name] = np.abs(motion.stress(name, t, n)) / scale
         contacts = {g: motion.contact(g, t) for g in motion.gears}
         self._apply(body, shafts, values, contacts)
         return body
