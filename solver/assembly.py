@@ -236,6 +236,7 @@ class Assembly:
     el_lin: np.ndarray  # (ne, 6) k, c, g_a, g_b, torque scale, gear flag (kernel L_*)
     block: int  # steps a cluster advances per round of the schedule (skew)
     cl_lag: np.ndarray  # cluster -> its lag behind the schedule's front [steps]
+    cl_order: np.ndarray  # the clusters in the order a round runs them
     sh_cl: np.ndarray  # (ns, 2) clusters of each shaft's from and to ends
 
     def packed(self) -> tuple:
@@ -355,7 +356,8 @@ class Assembly:
                     simple[c] = 2
         cl = np.column_stack([self.cl_body_ptr[:-1], self.cl_body_ptr[1:], self.cl_el_ptr[:-1],
                               self.cl_el_ptr[1:], self.cl_linear, inv_off, n_ptr[:-1],
-                              n_ptr[1:], simple, self.cl_lag]).reshape(ncl, 10).astype(np.int64)
+                              n_ptr[1:], simple, self.cl_lag,
+                              self.cl_order]).reshape(ncl, 11).astype(np.int64)
         c = np.ascontiguousarray
         return (c(bf), c(bi), c(sf), c(si), c(self.el_par), c(ei), c(self.el_lin), c(tf),
                 c(ti), c(tab), c(harm), c(self.body_tq_idx), c(cl), c(self.cl_body_idx),
@@ -393,38 +395,54 @@ def block_steps(back: np.ndarray, weights: np.ndarray) -> int:
     return int(min(MAX_BLOCK, la.min())) if len(la) else MAX_BLOCK
 
 
-def skew(ends: np.ndarray, ahead: np.ndarray, n_clusters: int) -> tuple[np.ndarray, int]:
-    """Per-cluster lags [steps] and the time block of the skewed schedule (kernel.advance).
+def skew(ends: np.ndarray, ahead: np.ndarray,
+         n_clusters: int) -> tuple[np.ndarray, int, np.ndarray]:
+    """Per-cluster lags [steps], the time block and the processing order of the skewed
+    schedule (kernel.advance).
 
-    Clusters run one after another in index order, each up to `front - lag`; the front
-    advances by the block each round. For a shaft between clusters c < d (ends[j] = (c, d))
-    with look-ahead D and delta = lag_c - lag_d: d reads c's waves of this round, so delta
-    <= D; c reads d's of the round before, so block <= D + delta. Lags from the last
-    cluster backwards, lag_c = min over its shafts to later clusters of lag_d + D (a chain
-    gets delta = D: blocks of twice the shortest look-ahead); a shaft within one cluster
-    or any shaft whose delta comes out <= 0 keeps the block at D. Returns all-zero lags
-    (everything in step) when skewing gains nothing.
+    Clusters run one after another in `order`, each up to `front - lag`; the front
+    advances by the block each round. For a shaft (ends[j] = its two clusters) between
+    c, processed first, and d, with look-ahead D and delta = lag_c - lag_d: d reads c's
+    waves of this round, so delta <= D; c reads d's of the round before, so block <= D +
+    delta. When the shafts join the clusters into a two-colourable graph (chains, trees,
+    even loops; no shaft with both ends in one cluster), the first colour runs first with
+    lag Dmin, the second with lag 0: every shaft gets delta = Dmin, so blocks of 2 Dmin
+    (Dmin: the shortest look-ahead) with every cluster within Dmin steps of the others
+    (their output samples stay close together in memory). Otherwise all lags are zero,
+    the block is Dmin and the clusters run in index order (everything in step).
+    Returns (lag, block, order).
     """
+    natural = np.arange(n_clusters, dtype=np.int64)
     if len(ahead) == 0:
-        return np.zeros(n_clusters, np.int64), MAX_BLOCK
+        return np.zeros(n_clusters, np.int64), MAX_BLOCK, natural
     base = int(min(MAX_BLOCK, ahead.min()))
-    lag = np.zeros(n_clusters, np.int64)
-    later: list[list[tuple[int, int]]] = [[] for _ in range(n_clusters)]
-    for j, (a, b) in enumerate(ends):
-        c, d = (int(a), int(b)) if a <= b else (int(b), int(a))
-        if c != d:
-            later[c].append((d, int(ahead[j])))
-    for c in range(n_clusters - 1, -1, -1):
-        if later[c]:
-            lag[c] = min(lag[d] + dj for d, dj in later[c])
-    block = MAX_BLOCK
-    for j, (a, b) in enumerate(ends):
-        c, d = (int(a), int(b)) if a <= b else (int(b), int(a))
-        delta = int(lag[c] - lag[d]) if c != d else 0
-        block = min(block, int(ahead[j]) + delta)
+    lockstep = np.zeros(n_clusters, np.int64), base, natural
+    nbr: list[list[int]] = [[] for _ in range(n_clusters)]
+    for a, b in ends:
+        if a == b:
+            return lockstep
+        nbr[int(a)].append(int(b))
+        nbr[int(b)].append(int(a))
+    colour = -np.ones(n_clusters, np.int64)
+    for root in range(n_clusters):
+        if colour[root] >= 0:
+            continue
+        colour[root] = 0
+        stack = [root]
+        while stack:
+            c = stack.pop()
+            for d in nbr[c]:
+                if colour[d] < 0:
+                    colour[d] = 1 - colour[c]
+                    stack.append(d)
+                elif colour[d] == colour[c]:
+                    return lockstep  # an odd loop of shafts
+    block = int(min(MAX_BLOCK, 2 * base))
     if block <= base:
-        return np.zeros(n_clusters, np.int64), base
-    return lag - lag.min(), block
+        return lockstep
+    lag = np.where(colour == 0, base, 0).astype(np.int64)
+    order = np.concatenate([natural[colour == 0], natural[colour == 1]]).astype(np.int64)
+    return lag, block, order
 
 
 def clusters(d: Driveline) -> list[list[int]]:
@@ -507,7 +525,7 @@ def assemble(d: Driveline, steps: Steps) -> Assembly:
     ahead = look_ahead(sh_back, sh_weights)
     sh_cl = np.array([[cluster_of[sh_left[j]], cluster_of[sh_right[j]]] for j in range(ns)],
                      np.int64).reshape(ns, 2)
-    cl_lag, block = skew(sh_cl, ahead, len(groups))
+    cl_lag, block, cl_order = skew(sh_cl, ahead, len(groups))
     # each ring holds the samples still read while its two ends run up to a block plus
     # their lag difference apart: delay + 2 blocks + the lag difference + a margin
     buf_len = ((np.floor(delay).astype(np.int64) + 2 * block
@@ -673,5 +691,5 @@ def assemble(d: Driveline, steps: Steps) -> Assembly:
         cl_el_ptr=np.array(cl_el_ptr, np.int64), cl_el_idx=np.array(cl_el_idx, np.int64),
         cl_linear=np.array(cl_linear, np.int8), local_idx=local_idx, max_cluster=max_cluster,
         cluster_of=cluster_of, sh_back=sh_back, sh_weights=sh_weights, el_lin=el_lin,
-        block=block, cl_lag=cl_lag, sh_cl=sh_cl,
+        block=block, cl_lag=cl_lag, cl_order=cl_order, sh_cl=sh_cl,
     )

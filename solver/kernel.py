@@ -22,13 +22,14 @@ Time blocks and the schedule. A wave needs at least one transit time to cross a 
 a cluster can be advanced some steps on its own: the waves it reads in them left the far ends
 earlier. Each shaft end has a look-ahead D (assembly.look_ahead: the steps it may run ahead of
 the far end's departures, about the transit time less two steps of interpolation). advance()
-runs rounds: a front moves on by `block` steps, and cluster 0, then 1, ... each read their
-ends' arriving waves, advance up to front - lag_c and write their ends' departing waves
+runs rounds: a front moves on by `block` steps, and the clusters one after another each read
+their ends' arriving waves, advance up to front - lag_c and write their ends' departing waves
 straight away; then every shaft does its own bookkeeping (mid-span torque, statistics, stored
 energy) up to where both its ends have got. A cluster processed later in a round reads the
-waves its neighbours wrote in that round, so lags that fall by D along a chain
-(assembly.skew) allow blocks of 2 D instead of D: half as many rounds, whose fixed costs
-count because blocks are short.
+waves its neighbours wrote in that round. With the clusters in two colours (no shaft joins
+two of one colour: chains, trees), the first colour running first and Dmin steps behind the
+second (assembly.skew), blocks of 2 Dmin instead of Dmin are safe: half as many rounds, whose
+fixed costs count because blocks are short, and all clusters stay within Dmin steps.
 
 The common cluster kinds run with their whole state in registers: one free body without
 elements (KIND_SIMPLE: linear with constant torques; KIND_NSINGLE: Newton, e.g. a motor rotor or a crank throw), and two free bodies joined
@@ -94,7 +95,8 @@ TF_BASE_ORDER = 2
 # tqs: per-step time-only torque factors (table value or profile; ripple)
 Q_TAB, Q_RIPPLE = range(2)
 # cl: cluster ints (bodies, elements, shaft ends: ranges into cb_idx, ce_idx, the ends)
-C_B0, C_B1, C_E0, C_E1, C_LINEAR, C_INV_OFF, C_N0, C_N1, C_KIND, C_LAG = range(10)
+C_B0, C_B1, C_E0, C_E1, C_LINEAR, C_INV_OFF, C_N0, C_N1, C_KIND, C_LAG, C_ORDER = range(11)
+# (C_ORDER: row r holds the r-th cluster a round runs, not a property of cluster r)
 # cluster kinds: generic (linear step or Newton); linear: one body, two bodies and one
 # element; non-linear (Newton): one body, two bodies and one element
 KIND_GENERIC, KIND_SIMPLE, KIND_PAIR, KIND_NSINGLE, KIND_NPAIR = range(5)
@@ -1712,7 +1714,7 @@ def advance(target_step, dt, every, block, istate, state, out, model, prog):
     round (assembly.skew). prog (clusters + shafts, 4): scratch for the schedule.
 
     The schedule: a front advances by `block` steps per round on a grid fixed in absolute
-    steps; in each round cluster c (in index order) reads its ends' arriving waves,
+    steps; in each round cluster c (in the order cl[:, C_ORDER]) reads its ends' waves,
     advances up to front - lag_c and writes its ends' departing waves; then every shaft
     whose two ends have both moved on does its statistics. Every output sample therefore
     receives its cluster and shaft contributions in the same order however the run is cut
@@ -1752,7 +1754,8 @@ def advance(target_step, dt, every, block, istate, state, out, model, prog):
     while True:
         front += block
         done = True
-        for c in range(ncl):
+        for r in range(ncl):
+            c = cl[r, C_ORDER]
             nc = prog[c, 0]
             goal = min(target_step, front - cl[c, C_LAG])
             if goal > nc:

@@ -14,26 +14,33 @@ import solver.assembly as A
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def test_chain_lags_fall_by_the_look_ahead() -> None:
+def test_chain_in_two_colours() -> None:
     # clusters 0 - 1 - 2 - 3 joined by shafts with look-aheads 9, 6, 12
     ends = np.array([[0, 1], [1, 2], [2, 3]])
-    lag, block = A.skew(ends, np.array([9, 6, 12]), 4)
-    assert list(lag) == [27, 18, 12, 0]
-    assert block == 12  # 2 x the shortest look-ahead (every delta equals its D)
+    lag, block, order = A.skew(ends, np.array([9, 6, 12]), 4)
+    assert list(order) == [0, 2, 1, 3]  # the first colour runs first ...
+    assert list(lag) == [6, 0, 6, 0]  # ... the shortest look-ahead behind the second
+    assert block == 12  # 2 x the shortest look-ahead
+    # every shaft: delta = lag(first run) - lag(other) <= D and block <= D + delta
+    pos = {c: k for k, c in enumerate(order)}
+    for (a, b), dj in zip(ends, (9, 6, 12)):
+        c, d = (a, b) if pos[a] < pos[b] else (b, a)
+        assert lag[c] - lag[d] <= dj and block <= dj + lag[c] - lag[d]
+
+
+def test_tree_and_even_loop_are_two_coloured() -> None:
+    ends = np.array([[0, 1], [0, 2], [2, 3], [3, 4], [4, 1]])  # the loop 0-1-4-3-2-0
+    lag, block, order = A.skew(ends, np.array([7] * 5), 5)
+    assert block == 7  # the loop 0-1-4-3-2-0 has five shafts: odd, so everything in step
+    ends = np.array([[0, 1], [1, 2], [2, 3], [3, 0], [1, 4]])  # an even loop and a branch
+    lag, block, order = A.skew(ends, np.array([7] * 5), 5)
+    assert block == 14 and sorted(order) == [0, 1, 2, 3, 4]
 
 
 def test_shaft_inside_a_cluster_keeps_every_cluster_in_step() -> None:
     ends = np.array([[0, 1], [1, 1]])  # the second shaft closes a loop inside cluster 1
-    lag, block = A.skew(ends, np.array([9, 7]), 2)
-    assert list(lag) == [0, 0] and block == 7
-
-
-def test_a_loop_of_shafts_falls_back_when_skewing_gains_nothing() -> None:
-    # 0 - 1 - 2 and 0 - 2: cluster 0 cannot lag both 1 and 2 by their look-aheads
-    ends = np.array([[0, 1], [1, 2], [0, 2]])
-    lag, block = A.skew(ends, np.array([8, 8, 8]), 3)
-    # lag_2 = 0, lag_1 = 8, lag_0 = min(16, 8) = 8: delta(0, 1) = 0 -> block 8 = min D
-    assert list(lag) == [0, 0, 0] and block == 8
+    lag, block, order = A.skew(ends, np.array([9, 7]), 2)
+    assert list(lag) == [0, 0] and block == 7 and list(order) == [0, 1]
 
 
 @pytest.mark.parametrize("stem", ["chain10", "locomotive"])
@@ -46,7 +53,8 @@ def test_skewed_schedule_is_the_lockstep_run(stem: str, monkeypatch) -> None:
     assert skewed._run.asm.block > A.block_steps(skewed._run.asm.sh_back,
                                                  skewed._run.asm.sh_weights)
     monkeypatch.setattr(A, "skew", lambda ends, ahead, n: (np.zeros(n, np.int64),
-                                                           int(min(A.MAX_BLOCK, ahead.min()))))
+                                                           int(min(A.MAX_BLOCK, ahead.min())),
+                                                           np.arange(n)))
     lockstep = solver.simulate(d, duration=0.05)
     assert lockstep._run.asm.block < skewed._run.asm.block
     assert not lockstep._run.asm.cl_lag.any()
