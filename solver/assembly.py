@@ -270,8 +270,6 @@ class Assembly:
         ends.sort()  # by cluster, then body: a body's ends are consecutive
         eni = np.zeros((len(ends), 8), np.int64)
         enf = np.zeros((len(ends), 6))
-        end_left = np.zeros(ns, np.int64)
-        end_right = np.zeros(ns, np.int64)
         n_ptr = np.zeros(ncl + 1, np.int64)
         for p, (c, body, j, side) in enumerate(ends):
             uoff, ln = self.sh_buf_off[j], self.sh_buf_len[j]
@@ -282,15 +280,11 @@ class Assembly:
             enf[p, :2] = (self.sh_z[j], self.sh_eta[j] * self.sh_z[j])
             enf[p, 2:] = self.sh_weights[j]
             n_ptr[c + 1] += 1
-            if side == 0:
-                end_left[j] = p
-            else:
-                end_right[j] = p
         n_ptr = np.cumsum(n_ptr)
         sf = np.column_stack([self.sh_z, self.sh_delay, 1.0 - mid_mu, mid_mu]).reshape(ns, 4)
         si = np.column_stack([self.sh_buf_off, self.sh_buf_off + 2 * self.sh_buf_len,
-                              self.sh_buf_len, mid_k, end_left, end_right, self.sh_cl[:, 0],
-                              self.sh_cl[:, 1]]).reshape(ns, 8).astype(np.int64)
+                              self.sh_buf_len, mid_k, self.sh_cl[:, 0],
+                              self.sh_cl[:, 1]]).reshape(ns, 6).astype(np.int64)
         ne, nt = len(self.el_code), len(self.tq_code)
         ei = np.column_stack([self.el_code, self.el_a, self.el_b]).reshape(ne, 3).astype(np.int64)
         # engine harmonics whose orders are multiples k * base of one base order (k <= 64)

@@ -32,13 +32,14 @@ second (assembly.skew), blocks of 2 Dmin instead of Dmin are safe: half as many 
 fixed costs count because blocks are short, and all clusters stay within Dmin steps.
 
 The common cluster kinds run with their whole state in registers: one free body without
-elements (KIND_SIMPLE: linear with constant torques; KIND_NSINGLE: Newton, e.g. a motor rotor or a crank throw), and two free bodies joined
-by one element (KIND_PAIR: linear, the links of a chain of shafts, springs and linear
-couplings; KIND_NPAIR: Newton, a gear mesh or a non-linear coupling), with the arithmetic of
-the generic path. Results do not depend on the block length (each cluster does the same
-arithmetic in the same order; energy sums are kept per cluster, and the rounds sit on a grid
-of absolute steps, so every output sample receives its contributions in the same order), so a
-run advanced in chunks is bit-for-bit the same run.
+elements (KIND_SIMPLE: linear with constant torques; KIND_NSINGLE: Newton, e.g. a motor
+rotor or a crank throw), and two free bodies joined by one element (KIND_PAIR: linear, the
+links of a chain of shafts, springs and linear couplings; KIND_NPAIR: Newton, a gear mesh or
+a non-linear coupling), with the arithmetic of the generic path. Results do not depend on
+the block length (each cluster does the same arithmetic in the same order; energy sums are
+kept per cluster, and the rounds sit on a grid of absolute steps, so every output sample
+receives its contributions in the same order), so a run advanced in chunks is bit-for-bit
+the same run.
 
 Delay lines are rings of `bl` slots (one per shaft and direction), stored twice in a row
 (slot p at p and p + bl) so that the 4 consecutive samples of an interpolation never wrap.
@@ -79,7 +80,7 @@ S_THETA, S_OMEGA, S_ACC, S_RLAST, S_MLAST = range(5)
 W_NEW, W_ZW2, W_ETAF, W_RNEW, W_MNEW, W_OLD = range(6)
 # sf: shaft floats; si: shaft ints (u ring at SH_UOFF, v ring at SH_VOFF, each 2 * SH_LEN)
 SH_Z, SH_DELAY, SH_MID_C0, SH_MID_C1 = range(4)
-SH_UOFF, SH_VOFF, SH_LEN, SH_MID_K, SH_END_L, SH_END_R, SH_CL_L, SH_CL_R = range(8)
+SH_UOFF, SH_VOFF, SH_LEN, SH_MID_K, SH_CL_L, SH_CL_R = range(6)
 # eni / enf: shaft ends (sorted by cluster); es: end state
 EN_BODY, EN_SHAFT, EN_SIDE, EN_RD, EN_WR, EN_LEN, EN_BACK, EN_LOCAL = range(8)
 EN_Z, EN_EZ, EN_C0, EN_C1, EN_C2, EN_C3 = range(6)
@@ -514,6 +515,25 @@ def _torque_time(c, t, bi, tf, ti, tab, tqs, btq, cl, cb_idx):
 
 
 @njit(cache=True, inline="always", error_model="numpy")
+def _tap4(src, k, c0, c1, c2, c3):
+    """The arriving wave of step k: weights c0..c3 on the 4 samples src[k .. k + 3]."""
+    return c0 * src[k] + c1 * src[k + 1] + c2 * src[k + 2] + c3 * src[k + 3]
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _emit_envelope(o_env, st, o, s, lo, hi):
+    """Output sample o of signal s's envelope (lo, hi since the last sample), folded into
+    its run max/min; returns the reset envelope (inf, -inf)."""
+    o_env[o, s, 0] = lo
+    o_env[o, s, 1] = hi
+    if hi > st[s, ST_MAX]:
+        st[s, ST_MAX] = hi
+    if lo < st[s, ST_MIN]:
+        st[s, ST_MIN] = lo
+    return np.inf, -np.inf
+
+
+@njit(cache=True, inline="always", error_model="numpy")
 def _block_arrivals(p0, p1, nk, wav, es, eslot, eni, enf, winb, zwb, etb, nb, any_eta):
     """The waves arriving at shaft ends p0 .. p1 - 1 (one cluster's) in each step of the
     cluster's block (winb[p, k]: end p, its step n + k -> n + k + 1) and the forcing they
@@ -544,12 +564,12 @@ def _block_arrivals(p0, p1, nk, wav, es, eslot, eni, enf, winb, zwb, etb, nb, an
             zi = zwb[i]
             if first:
                 for k in range(nk):
-                    x = c0 * src[k] + c1 * src[k + 1] + c2 * src[k + 2] + c3 * src[k + 3]
+                    x = _tap4(src, k, c0, c1, c2, c3)
                     wi[k] = x
                     zi[k] = z2 * x
             else:
                 for k in range(nk):
-                    x = c0 * src[k] + c1 * src[k + 1] + c2 * src[k + 2] + c3 * src[k + 3]
+                    x = _tap4(src, k, c0, c1, c2, c3)
                     wi[k] = x
                     zi[k] += z2 * x
             if any_eta:
@@ -566,7 +586,7 @@ def _block_arrivals(p0, p1, nk, wav, es, eslot, eni, enf, winb, zwb, etb, nb, an
                         ti_[k] += ez2 * (wi[k] - wi[k - 1])
         else:  # an end at a fixed body: only its wave (for the departures)
             for k in range(nk):
-                wi[k] = c0 * src[k] + c1 * src[k + 1] + c2 * src[k + 2] + c3 * src[k + 3]
+                wi[k] = _tap4(src, k, c0, c1, c2, c3)
 
 
 @njit(cache=True, inline="always", error_model="numpy")
@@ -790,8 +810,8 @@ def _body_rows(i, zwb, etb, wb):
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _simple_block(c, n, nk, rem0, o0, every, h, bs, scr, acc, zwb, etb, wb, linv, out, bf, cl,
-                  cb_idx):
+def _simple_block(c, n, nk, rem0, o0, every, h, bs, scr, acc, zwb, etb, wb, linv, out, bf,
+                  cl, cb_idx):
     """A free body with constant external torque and no elements: its block in registers.
 
     (a + h/2 (d + Z)) w+ = a w + etaf + h/2 (R + M + 2 Z w_in), a = I + eta Z, with
@@ -813,7 +833,6 @@ def _simple_block(c, n, nk, rem0, o0, every, h, bs, scr, acc, zwb, etb, wb, linv
     w = bs[i, S_OMEGA]
     r = bs[i, S_RLAST]
     mlast = bs[i, S_MLAST]
-    ac = bs[i, S_ACC]
     work = acc[c, A_WORK]
     damp = acc[c, A_DAMP_BODY]
     eta = acc[c, A_ETA]
@@ -877,8 +896,8 @@ def _simple_block(c, n, nk, rem0, o0, every, h, bs, scr, acc, zwb, etb, wb, linv
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _pair_block(c, n, nk, rem0, o0, every, h, bs, escr, scr, st, acc, zwb, etb, wb, linv, out, bf,
-                bi, ei, lel, cl, ce_idx, ns):
+def _pair_block(c, n, nk, rem0, o0, every, h, bs, escr, scr, st, acc, zwb, etb, wb, linv, out,
+                bf, bi, ei, lel, cl, ce_idx, ns):
     """Two free bodies joined by one linear element, constant external torques: the block
     in registers, as the closed-form step of _linear_step rewritten as a 3-state
     recurrence.
@@ -946,12 +965,10 @@ def _pair_block(c, n, nk, rem0, o0, every, h, bs, escr, scr, st, acc, zwb, etb, 
     wa = bs[ia, S_OMEGA]
     ra = bs[ia, S_RLAST]
     ma = bs[ia, S_MLAST]
-    aca = bs[ia, S_ACC]
     thb = bs[ib, S_THETA]
     wbb = bs[ib, S_OMEGA]
     rb = bs[ib, S_RLAST]
     mb = bs[ib, S_MLAST]
-    acb = bs[ib, S_ACC]
     if n == 0:  # R at t = 0 comes from initialize(): the forcing "of the step before"
         tw = ga * tha - gb * thb
         f = kk * tw + ce * (ga * wa - gb * wbb)
@@ -1045,14 +1062,7 @@ def _pair_block(c, n, nk, rem0, o0, every, h, bs, escr, scr, st, acc, zwb, etb, 
             o_body[q, ib, 2] = (rb + efb * invh) * ivb
             o_elf[q, e] = x
             o_elct[q, e] = (1 if fe > 0.0 else (-1 if fe < 0.0 else 0)) if gear else 1
-            o_env[q, s, 0] = s_lo
-            o_env[q, s, 1] = s_hi
-            if s_hi > st[s, ST_MAX]:
-                st[s, ST_MAX] = s_hi
-            if s_lo < st[s, ST_MIN]:
-                st[s, ST_MIN] = s_lo
-            s_lo = np.inf
-            s_hi = -np.inf
+            s_lo, s_hi = _emit_envelope(o_env, st, q, s, s_lo, s_hi)
             o_energy[q, 0] += work
             o_energy[q, 1] += 0.5 * ina * wa * wa + 0.5 * inb * wbb * wbb
             o_energy[q, 3] += 0.5 * fe * fe / kk if kk > 0.0 else 0.0
@@ -1401,14 +1411,7 @@ def _newton_pair_block(c, n, nk, rem0, o0, every, h, state, out, model, ns):
             o_body[q, ib, 2] = acb
             o_elf[q, e] = x
             o_elct[q, e] = int(ct)
-            o_env[q, s_, 0] = s_lo
-            o_env[q, s_, 1] = s_hi
-            if s_hi > st[s_, ST_MAX]:
-                st[s_, ST_MAX] = s_hi
-            if s_lo < st[s_, ST_MIN]:
-                st[s_, ST_MIN] = s_lo
-            s_lo = np.inf
-            s_hi = -np.inf
+            s_lo, s_hi = _emit_envelope(o_env, st, q, s_, s_lo, s_hi)
             o_energy[q, 0] += work
             o_energy[q, 1] += (0.5 * (ina + crank_inertia(bf, ia, tha)) * wa * wa
                                + 0.5 * (inb + crank_inertia(bf, ib, thb)) * wbb * wbb)
@@ -1513,8 +1516,8 @@ def _cluster_block(c, n, nk, rem0, o0, every, h, state, out, model, ns):
     m = cl[c, C_B1] - b0
     kind = cl[c, C_KIND]
     if kind == KIND_SIMPLE:
-        if not _simple_block(c, n, nk, rem0, o0, every, h, bs, scr, acc, zwb, etb, wb, linv, out,
-                             bf, cl, cb_idx):
+        if not _simple_block(c, n, nk, rem0, o0, every, h, bs, scr, acc, zwb, etb, wb, linv,
+                             out, bf, cl, cb_idx):
             return NOT_FINITE, nk, n + nk
         return OK, nk, 0
     if kind == KIND_PAIR:
@@ -1673,14 +1676,7 @@ def _shaft_stats(j, slot, nk, rem0, o0, every, h, wav, st, out, sf, si):
             o_shw[o, j, 0] = ru[sk]
             o_shw[o, j, 1] = rv[sk]
             o_energy[o, 2] += _shaft_energy(j, sk, h, wav, sf, si)
-            o_env[o, j, 0] = s_lo
-            o_env[o, j, 1] = s_hi
-            if s_hi > st[j, ST_MAX]:
-                st[j, ST_MAX] = s_hi
-            if s_lo < st[j, ST_MIN]:
-                st[j, ST_MIN] = s_lo
-            s_lo = np.inf
-            s_hi = -np.inf
+            s_lo, s_hi = _emit_envelope(o_env, st, o, j, s_lo, s_hi)
             o += 1
     st[j, ST_SUM] = s_sum
     st[j, ST_SQ] = s_sq
