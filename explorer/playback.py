@@ -23,6 +23,8 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
+from solver.result import initial_wave
+
 SPEEDS: dict[str, float] = {
     "1 (real time)": 1.0, "1/2": 0.5, "1/5": 0.2, "1/10": 0.1, "1/20": 0.05, "1/50": 0.02,
     "1/100": 0.01, "1/200": 0.005, "1/500": 0.002, "1/1000": 0.001,
@@ -136,7 +138,7 @@ class ShaftField:
     shaft: ~0.3 ms a shaft, most of a frame's server time for the car (11 shafts, 30
     frames/s). Here the points of all shafts are one flat array and each wave column is
     read by one gather on the uniform output grid: the same interpolation (linear between
-    output samples; before t = 0 the initial steady state, as ``Result._wave``), checked
+    output samples; before t = 0 ``solver.result.initial_wave``, as Result), checked
     against ``Result`` when built. Raises if the result has no wave history to read.
     """
 
@@ -162,9 +164,8 @@ class ShaftField:
         self.du = x / speed  # retarded times: u at t - x/a, v at t - (l - x)/a
         self.dv = (length - x) / speed
         self.tau = np.array([sh[j].transit_time for j in range(len(sh))])[self.j]
-        self.z = np.array([sh[j].impedance for j in range(len(sh))])[self.j]
-        self.tz = self.z * np.array([sh[j].diameter / 2 / sh[j].polar_moment
-                                     for j in range(len(sh))])[self.j]
+        self.tz = np.array([sh[j].impedance * sh[j].diameter / 2 / sh[j].polar_moment
+                            for j in range(len(sh))])[self.j]  # stress per (u - v)
         self.u0 = np.asarray(a.sh_u0, float)[self.j]
         self.v0 = np.asarray(a.sh_v0, float)[self.j]
         self.slope = np.asarray(a.sh_slope, float)[self.j]
@@ -212,16 +213,11 @@ class ShaftField:
         uu = self._col(2, su)
         vv = self._col(3, sv)
         if t < float(np.max(self.tau)):  # points whose retarded time is before t = 0
-            for s_, base, sign, col_v, col_i in ((su, self.u0, -1.0, u, uu),
-                                                (sv, self.v0, 1.0, v, vv)):
-                before = s_ < 0
-                if before.any():
-                    sl = sign * self.slope
-                    sc = np.maximum(s_, -self.tau)
-                    col_v[before] = (base + sl * sc)[before]
-                    integ = base * s_ + 0.5 * sl * sc * sc + sl * (-self.tau) * np.minimum(
-                        s_ + self.tau, 0)
-                    col_i[before] = integ[before]
+            for s_, cols in ((su, ((0, u), (2, uu))), (sv, ((1, v), (3, vv)))):
+                b = s_ < 0
+                for col, arr in cols:
+                    arr[b] = initial_wave(col, self.u0[b], self.v0[b], self.slope[b],
+                                          self.tau[b], s_[b])
         twist, stress = [], []
         for k in range(len(self.names)):
             a, b = self.starts[k], self.starts[k + 1]

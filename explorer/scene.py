@@ -1053,24 +1053,13 @@ class DrivelineScene:
         if self.layout is None or motion.driveline.name != getattr(self.driveline, "name", None):
             return np.zeros(0)
         body = amplification * motion.bodies(t, oscillation_only)
-        shafts, values = {}, None
-        scale = motion.torque_scale
         colour = (self._frames + 1) % COLOR_EVERY == 1 or COLOR_EVERY == 1
-        if colour:
-            values = {}
         counts = {name: self.segments(name) + 1 for name in self._seg}
-        if hasattr(motion, "along_shafts") and counts:  # all shafts at once (Motion)
-            angles, tau = motion.along_shafts(t, counts, oscillation_only=oscillation_only,
-                                              stress=colour)
-            shafts = {name: amplification * a for name, a in angles.items()}
-            if colour:
-                values = {name: np.abs(v) / scale for name, v in tau.items()}
-        else:
-            for name, n in counts.items():
-                shafts[name] = amplification * motion.shaft(name, t, n,
-                                                            oscillation_only=oscillation_only)
-                if colour:
-                    values[name] = np.abs(motion.stress(name, t, n)) / scale
+        angles, tau = motion.along_shafts(t, counts, oscillation_only=oscillation_only,
+                                          stress=colour)
+        shafts = {name: amplification * a for name, a in angles.items()}
+        values = ({name: np.abs(v) / motion.torque_scale for name, v in tau.items()}
+                  if colour else None)
         contacts = {g: motion.contact(g, t) for g in motion.gears}
         self._apply(body, shafts, values, contacts)
         return body

@@ -35,6 +35,20 @@ class GearSummary:
     """Fraction of the time in the backlash gap, 0..1."""
 
 
+def initial_wave(col, u0, v0, slope, tau, s):
+    """A shaft's departing wave (col 0: u at the from end, 1: v at the to end) or its running
+    integral (2: U, 3: V) at times s <= 0, from the initial steady state: u(s) = u0 - slope
+    s, v(s) = v0 + slope s, held at their values at -tau before that (the runner's ring
+    fill). Elementwise over arrays of the same shape (or scalars)."""
+    sign = -1.0 if col in (0, 2) else 1.0
+    init = u0 if col in (0, 2) else v0
+    slope = sign * slope
+    sc = np.maximum(s, -tau)
+    if col in (0, 1):
+        return init + slope * sc
+    return init * s + 0.5 * slope * sc * sc + slope * (-tau) * np.minimum(s + tau, 0)
+
+
 class Result:
     """Results of a run (or of the part done so far).
 
@@ -204,18 +218,11 @@ class Result:
         times s, interpolated from the output samples; before t=0 the initial steady state."""
         w = self._run.o_shw[: self._n, j, col]
         a = self._run.asm
-        sign = -1.0 if col in (0, 2) else 1.0  # u(s) = u0 - slope s, v(s) = v0 + slope s
-        init = a.sh_u0[j] if col in (0, 2) else a.sh_v0[j]
-        slope = sign * a.sh_slope[j]
         tau = self.driveline.shafts[j].transit_time
         s = np.asarray(s, float)
         vals = np.interp(s, self.t, w)
-        before = s < 0
-        sc = np.maximum(s, -tau)
-        if col in (0, 1):
-            return np.where(before, init + slope * sc, vals)
-        integral = init * s + 0.5 * slope * sc * sc + slope * (-tau) * np.minimum(s + tau, 0)
-        return np.where(before, integral, vals)
+        return np.where(s < 0, initial_wave(col, a.sh_u0[j], a.sh_v0[j], a.sh_slope[j], tau, s),
+                        vals)
 
     def torque_at(self, shaft: str, x: float) -> np.ndarray:
         """Torque history [N m] at distance x [m] from the shaft's `from` end.
