@@ -40,7 +40,7 @@ from . import export, summary
 from .editor_panel import EditorPanel
 from .panels import ParameterPanel
 from .playback import attach as attach_playback
-from .scene import NO_EMPTY_BACKGROUND_JS, DrivelineScene
+from .scene import FAST_RENDER_JS, NO_EMPTY_BACKGROUND_JS, SOFTWARE_NOTICE_JS, DrivelineScene
 from .views import PlotPanel
 from .worker import Chunking, LatestOnly, RunSpec, SolverWorker
 
@@ -242,6 +242,9 @@ class Explorer:
         self.slider_keys_script = run_in_pages(server, SLIDER_KEYS_JS)
         """Whether the slider-key script went out (False: this viser lacks the internal)."""
         run_in_pages(server, NO_EMPTY_BACKGROUND_JS)  # see explorer/scene.py
+        self.fast_render_script = run_in_pages(server, FAST_RENDER_JS)
+        """Whether the page script that draws software WebGL without multisampling went out."""
+        run_in_pages(server, SOFTWARE_NOTICE_JS)
 
     def _build_gui(self, gui: viser.GuiApi) -> None:
         gui.main_panel.dock_right()

@@ -9,7 +9,7 @@
 * :class:`ModeMotion` (pure): a mode shape from ``solver.modes`` oscillating at a visible
   rate (one cycle per second of wall time).
 * :class:`Playback`: GUI controls (play/pause, slow motion to 1/1000, time slider,
-  amplification, mode dropdown, labels) and a background loop (<= 60 Hz, every frame in
+  amplification, mode dropdown, labels, render quality) and a background loop (<= 60 Hz, every frame in
   ``server.atomic()``) that poses the :class:`~explorer.scene.DrivelineScene`, moves a
   cursor line on the time plots (<= 5 Hz) and selects clicked elements in the plots.
 """
@@ -442,11 +442,13 @@ class Playback:
 
     def __init__(self, gui: Any, scene: Any, *, time_plots: Sequence[Any] = (),
                  plot_lock: Any = None, select: Callable[[str, Any], None] | None = None,
+                 page_script: Callable[[str], Any] | None = None,
                  fps: float = FPS, plot_hz: float = CURSOR_HZ) -> None:
         self.scene = scene
         self.time_plots = list(time_plots)
         self.plot_lock = plot_lock or threading.RLock()
         self.select_callback = select
+        self.page_script = page_script
         self.fps = min(float(fps), 60.0)
         self.plot_hz = min(float(plot_hz), 5.0)
         self.motion: Motion | None = None
@@ -472,6 +474,8 @@ class Playback:
     # -- GUI -------------------------------------------------------------------------------
     def _build(self, gui: Any) -> None:
         import viser
+
+        from .scene import RENDER_QUALITIES
 
         with gui.add_folder("3D animation", expand_by_default=True):
             self.what = gui.add_markdown(
@@ -500,8 +504,20 @@ class Playback:
             self.mode_select.on_update(self._on_mode)
             self.labels = gui.add_checkbox("labels", True, hint="element names in the 3D view")
             self.labels.on_update(lambda ev: self.scene.show_labels(bool(ev.target.value)))
+            self.quality = gui.add_dropdown(
+                "render quality", RENDER_QUALITIES, initial_value="auto",
+                hint="auto: fast when the browser renders WebGL in software (no GPU); "
+                     "full: antialiased edges; fast: edges not antialiased, a higher "
+                     "frame rate in software WebGL")
+            self.quality.on_update(lambda ev: self._on_quality())
             self.legend = gui.add_html("")
             self.selected = gui.add_markdown("")
+
+    def _on_quality(self) -> None:
+        from .scene import render_quality_js
+
+        if self.page_script is not None:
+            self.page_script(render_quality_js(str(self.quality.value)))
 
     # -- public ----------------------------------------------------------------------------
     def set_result(self, driveline: Any, result: Any) -> None:
@@ -766,7 +782,7 @@ def attach(app: Any, **kwargs: Any) -> Playback:
     """Playback controls for an :class:`explorer.app.Explorer`: the cursor on its torque and
     acceleration plots; a click in 3D selects the element in its plot dropdowns and opens
     its parameter folder in the tab that clicked."""
-    from .app import reveal_folder
+    from .app import reveal_folder, run_in_pages
 
     view = app.view
 
@@ -780,4 +796,5 @@ def attach(app: Any, **kwargs: Any) -> Playback:
 
     return Playback(app.server.gui, app.scene,
                     time_plots=(view.torque_plot, view.acceleration_plot),
-                    plot_lock=getattr(view, "_lock", None), select=select, **kwargs)
+                    plot_lock=getattr(view, "_lock", None), select=select,
+                    page_script=lambda source: run_in_pages(app.server, source), **kwargs)

@@ -24,6 +24,7 @@ through a ray pick on the layout).
 
 from __future__ import annotations
 
+import json
 import math
 import threading
 import time
@@ -102,6 +103,174 @@ runs). The plane's ``visible`` now follows the material's own ``enabled`` unifor
 background image (``scene.set_background_image``) still shows. Sent by the explorer
 with :func:`explorer.app.run_in_pages`; it re-checks every second (a re-mounted canvas).
 """
+
+RENDER_QUALITIES = ("auto", "full", "fast")
+"""How the page draws the 3D view: "auto" (the default) draws "fast" when the browser
+renders WebGL in software and "full" otherwise; "full" is viser's own drawing (the canvas
+is multisampled: antialiased edges); "fast" draws the scene without multisampling (see
+:data:`FAST_RENDER_JS`)."""
+
+FAST_RENDER_JS = """
+if (!window.__wavetrainRender) {
+  const st = window.__wavetrainRender = {quality: window.__wavetrainQuality || "auto",
+      software: null, gpu: "", active: false, frames: 0, error: null};
+  const SOFTWARE = /swiftshader|llvmpipe|softpipe|software/i;  // as viser's own notice
+  let R = null, render0 = null, rt = null, copy = null, failed = false;
+  const wanted = () => {
+    const q = window.__wavetrainQuality || st.quality;
+    st.quality = q;
+    return q === "fast" || (q === "auto" && st.software === true);
+  };
+  const classes = (m) => {
+    // three.js's classes are not global in viser's bundle: take them from objects that
+    // are there (viser's background plane: Mesh, ShaderMaterial, PlaneGeometry), and the
+    // render target class from the shadow map of a copy of a directional light drawn
+    // into an empty scene (three.js creates it on first use).
+    let plane = null, light = null;
+    m.scene.traverse(o => {
+      if (!plane && o.isMesh && o.material === m.backgroundMaterial) plane = o;
+      if (!light && o.isDirectionalLight) light = o;
+    });
+    if (!plane || !light || !plane.material.isShaderMaterial) return null;
+    const probe = light.clone(); probe.castShadow = true;
+    const sm = R.shadowMap, was = [sm.enabled, sm.autoUpdate, sm.needsUpdate];
+    sm.enabled = true; sm.autoUpdate = true;
+    try { sm.render([probe], new m.scene.constructor(), m.camera); }
+    finally { [sm.enabled, sm.autoUpdate, sm.needsUpdate] = was; }
+    const map = probe.shadow && probe.shadow.map;
+    if (!map || !map.isRenderTarget) return null;
+    const RenderTarget = map.constructor; map.dispose(); probe.shadow.map = null;
+    const Geometry = Object.getPrototypeOf(plane.geometry.constructor);  // BufferGeometry
+    const Attribute = plane.geometry.attributes.position.constructor;
+    const geo = new Geometry();  // one triangle over the whole viewport
+    geo.setAttribute("position", new Attribute(new Float32Array([-1, -1, 0, 3, -1, 0, -1, 3, 0]), 3));
+    const mat = new plane.material.constructor({
+      uniforms: {tDiffuse: {value: null}},
+      vertexShader: "varying vec2 vUv; void main() { vUv = position.xy * 0.5 + 0.5;"
+                    + " gl_Position = vec4(position.xy, 0.0, 1.0); }",
+      // three.js adds the renderer's tone mapping and output colour space, as it does
+      // to every material drawn on the canvas
+      fragmentShader: "uniform sampler2D tDiffuse; varying vec2 vUv;"
+                      + " void main() { gl_FragColor = texture2D(tDiffuse, vUv);\\n"
+                      + "#include <tonemapping_fragment>\\n#include <colorspace_fragment>\\n}",
+      depthTest: false, depthWrite: false, blending: 0 /* NoBlending */});
+    const quad = new plane.constructor(geo, mat); quad.frustumCulled = false;
+    const scene = new m.scene.constructor(); scene.add(quad);
+    return {RenderTarget, mat, scene};
+  };
+  const fast = function (scene, camera) {
+    const m = window.__viserMutable;
+    if (failed || !wanted() || !m || scene !== m.scene || this.getRenderTarget() !== null
+        || (this.xr && this.xr.isPresenting)) {
+      st.active = false;
+      return render0.call(this, scene, camera);
+    }
+    try {
+      if (!copy) copy = classes(m);
+      if (!copy) throw new Error("three.js classes not found");
+      const w = this.domElement.width, h = this.domElement.height;
+      if (!rt) rt = new copy.RenderTarget(w, h, {depthBuffer: true, samples: 0});
+      else if (rt.width !== w || rt.height !== h) rt.setSize(w, h);
+      this.setRenderTarget(rt);
+      render0.call(this, scene, camera);  // the scene, once, without multisampling
+    } catch (e) {
+      failed = true; st.error = String(e); st.active = false;
+      this.setRenderTarget(null);
+      return render0.call(this, scene, camera);
+    }
+    this.setRenderTarget(null);
+    const info = this.info.render;  // what the scene drew, not the copy
+    const drawn = {calls: info.calls, triangles: info.triangles, points: info.points,
+                   lines: info.lines, frame: info.frame};
+    copy.mat.uniforms.tDiffuse.value = rt.texture;
+    const clear = this.autoClear; this.autoClear = false;  // the copy covers every pixel
+    try { render0.call(this, copy.scene, camera); } finally { this.autoClear = clear; }
+    Object.assign(info, drawn);
+    st.active = true; st.frames++;
+  };
+  const install = (renderer) => {
+    if (R === renderer) return;
+    R = renderer; render0 = R.render; rt = null; copy = null; failed = false;
+    try {
+      const gl = R.getContext();
+      const ext = gl.getExtension("WEBGL_debug_renderer_info");
+      st.gpu = ext ? String(gl.getParameter(ext.UNMASKED_RENDERER_WEBGL)) : "";
+      st.software = ext ? SOFTWARE.test(st.gpu) : null;
+      const attrs = gl.getContextAttributes();
+      if (attrs && !attrs.antialias) return;  // nothing to gain
+    } catch (e) { st.error = String(e); return; }
+    R.render = fast;
+  };
+  const hook = () => {  // three.js hands the renderer to the scene's onBeforeRender
+    const m = window.__viserMutable;
+    if (!m || !m.scene || m.scene.__wavetrainHooked) return;
+    m.scene.__wavetrainHooked = true;
+    const scene = m.scene, before = scene.onBeforeRender;
+    scene.onBeforeRender = function (renderer, ...rest) {
+      install(renderer);
+      return before.call(this, renderer, ...rest);
+    };
+    if (m.requestRender) m.requestRender();
+  };
+  st.set = (quality) => {
+    window.__wavetrainQuality = st.quality = quality;
+    const m = window.__viserMutable;
+    if (m && m.requestRender) m.requestRender();
+  };
+  hook();
+  setInterval(hook, 1000);
+}
+"""
+"""Page script: in software WebGL, the 3D view is drawn without multisampling.
+
+viser (1.1.1) asks for an antialiased (4x multisampled) canvas; in software WebGL
+(SwiftShader, llvmpipe: detected as viser does, from ``WEBGL_debug_renderer_info``) every
+covered pixel then costs four samples. With render quality "auto" (or "fast") this script
+makes three.js draw the scene into a render target without multisampling, the size of the
+canvas, and copy that onto the canvas in one pass (with the renderer's tone mapping and
+colour space, as three.js applies them on the canvas): edges are not antialiased, the rest
+of the picture is the same. The car animating in headless Chromium on this 2-core machine:
+see docs/explorer.md (Frame rate). Renders into other targets (viser's ``get_render``),
+other scenes and WebXR pass through unchanged; any error falls back to viser's drawing.
+``window.__wavetrainRender`` says what the page does (``software``, ``gpu``, ``active``,
+``frames``); :func:`render_quality_js` sets the quality. Sent by the explorer with
+:func:`explorer.app.run_in_pages`; it looks for a new scene every second (a re-mounted
+canvas)."""
+
+
+def render_quality_js(quality: str) -> str:
+    """Page script setting the render quality ("auto", "full", "fast") of
+    :data:`FAST_RENDER_JS` (also for pages that load it later)."""
+    if quality not in RENDER_QUALITIES:
+        raise ValueError(f"render quality {quality!r}: one of {', '.join(RENDER_QUALITIES)}")
+    q = json.dumps(quality)
+    return (f"window.__wavetrainQuality = {q};"
+            f" if (window.__wavetrainRender) window.__wavetrainRender.set({q});")
+
+
+SOFTWARE_NOTICE_SECONDS = 8.0
+SOFTWARE_NOTICE_JS = """
+if (!window.__wavetrainNotice) {
+  window.__wavetrainNotice = true;
+  const TITLE = "Software WebGL rendering detected", t0 = performance.now();
+  let seen = null;
+  const timer = setInterval(() => {
+    const now = performance.now();
+    const box = Array.from(document.querySelectorAll(".mantine-Notification-root"))
+        .find(n => (n.textContent || "").includes(TITLE));
+    if (box && seen === null) seen = now;
+    if (box && now - seen > %d) {
+      const close = box.querySelector(".mantine-Notification-closeButton");
+      if (close) close.click();
+    }
+    if ((seen === null && now - t0 > 60000) || (seen !== null && !box)) clearInterval(timer);
+  }, 500);
+}
+""" % int(1000 * SOFTWARE_NOTICE_SECONDS)
+"""Page script: viser's "Software WebGL rendering detected" notice closes by itself after
+SOFTWARE_NOTICE_SECONDS (its close button, as the user would). It stays open until then
+(it says why the view may be slow); afterwards it would keep covering the top of the 3D
+view, which is narrow between the plots and the controls."""
 
 
 # --------------------------------------------------------------------------------------
