@@ -410,8 +410,17 @@ LOADED = 50.0
 """% of one core used by other processes while the fps is measured above which the
 machine counts as too loaded to judge the page's frame rate."""
 FPS_FLOOR = 8.0
-"""Frames with a new pose drawn per second below which the animation counts as broken
-(the issue's 20 fps is measured and reported; see test_animation_budget_car)."""
+"""Frames with a new pose drawn per second below which the animation counts as broken,
+however loaded the machine is."""
+FPS_BUDGET = 20.0
+"""The issue's budget: the page's frame rate (requestAnimationFrame) while the car
+animates, asserted unless other processes load the machine (see test_animation_budget_car)."""
+JS_RENDER_STATE = """() => {
+  // what explorer.scene.FAST_RENDER_JS does in this page
+  const s = window.__wavetrainRender;
+  return s ? {software: s.software, active: s.active, quality: s.quality, error: s.error,
+              gpu: s.gpu} : null;
+}"""
 JS_BACKGROUND_SHOWN = """() => {
   // Is viser's background-image plane drawn (explorer.scene.NO_EMPTY_BACKGROUND_JS hides
   // it while there is no background image)?
@@ -426,8 +435,9 @@ def test_animation_budget_car(browser, page) -> None:
     --no-envmap`` starts it (the test switch; otherwise default settings): scene loop
     > 20 frames/s, server CPU < 25 % of one core, viser's empty background plane not
     drawn, and the page's frame rate measured three ways (requestAnimationFrame, WebGL
-    renders, renders of a new pose), written to test-artifacts/scene-budget.txt (the
-    issue's budget: >= 20 fps) and the frames with a new pose held above FPS_FLOOR. With
+    renders, renders of a new pose), written to test-artifacts/scene-budget.txt: the
+    issue's budget, >= 20 fps (FPS_BUDGET), with the page drawing without multisampling
+    (software WebGL detected), and the frames with a new pose above FPS_FLOOR. With
     the environment map (the user's default) software WebGL draws the car at ~4 fps: its
     image-based lighting costs ~0.6 us per covered pixel."""
     psutil = pytest.importorskip("psutil")
@@ -450,6 +460,7 @@ def test_animation_budget_car(browser, page) -> None:
             meter.start()
             r = pg.evaluate(JS_FPS, 8000)
             cpu = meter.stop()
+            render = pg.evaluate(JS_RENDER_STATE)
             loop_fps = (app.playback.frames - frames0) / 8.0
             app.playback.pause()
         finally:
@@ -461,6 +472,7 @@ def test_animation_budget_car(browser, page) -> None:
     line = (f"car animating (1280x800 window, 3D canvas {r['canvas'][0]}x{r['canvas'][1]} px): "
             f"page {fps:.1f} fps (worst frame {r['worst']:.0f} ms), WebGL renders {drawn:.1f}/s, "
             f"of them with a new pose {fresh:.1f}/s; scene loop {loop_fps:.1f} frames/s; "
+            f"drawn {'without' if render and render['active'] else 'with'} multisampling; "
             f"CPU % of one core: server {cpu['server']:.0f}, "
             f"chromium gpu {cpu.get('gpu', 0):.0f} renderer {cpu.get('renderer', 0):.0f}, "
             f"other processes {cpu['other']:.0f}")
@@ -470,19 +482,26 @@ def test_animation_budget_car(browser, page) -> None:
     assert background is False
     assert loop_fps > 20
     assert cpu["server"] < 25
-    # The metric is what the user sees move: WebGL renders that drew a new pose. (rAF
-    # callbacks and renders are the same number while playing: every rAF renders, viser
-    # keeps rendering for 250 ms after each scene update; a new pose is one of them.)
-    # The issue's 20 fps is a speed target, reported here, not a pass/fail line: this
-    # 2-core VM's speed varies up to 1.8x and other jobs share it, and the same build
-    # measured 12-20 fps (idle machine: 15-20) in alternating runs; the page's frame is
-    # software WebGL (SwiftShader) finishing the 3D view before the compositor reads it
-    # back (see docs/explorer.md). The floor catches what breaks: a page that stops
-    # animating, or a scene back at the environment map's cost (~4 fps).
-    if fresh < FPS_FLOOR and cpu["other"] > LOADED:
-        pytest.skip(f"machine too loaded to judge the frame rate: other processes used "
-                    f"{cpu['other']:.0f} % of a core; the car drew {fresh:.1f} new poses/s")
+    # software WebGL (headless Chromium here) is detected and drawn without multisampling
+    assert render is not None and render["software"] is True, render
+    assert render["active"] is True and render["error"] is None, render
+    # The budget: the page at >= 20 fps (rAF callbacks and WebGL renders are the same
+    # number while playing: every rAF renders, viser keeps rendering for 250 ms after
+    # each scene update), and the frames that drew a new pose (what the user sees move)
+    # above the floor. The page's frame is software WebGL (SwiftShader) drawing the 3D
+    # view; this 2-core VM's speed varies up to 1.8x from minute to minute and other
+    # jobs share it, so the budget is asserted only while they leave the page its core:
+    # with other processes above LOADED, a frame rate under the budget skips (the floor
+    # still fails). Measured with this build (docs/explorer.md, Frame rate): 21-27 fps
+    # in alternating runs with another job using about half a core; 15-20 fps without
+    # FAST_RENDER_JS (render quality "full").
+    if fresh < FPS_FLOOR or fps < FPS_BUDGET:
+        if cpu["other"] > LOADED:
+            pytest.skip(f"machine too loaded to judge the frame rate: other processes used "
+                        f"{cpu['other']:.0f} % of a core; the car drew {fps:.1f} fps, "
+                        f"{fresh:.1f} new poses/s")
     assert fresh >= FPS_FLOOR
+    assert fps >= FPS_BUDGET, line
 
 
 @pytest.mark.parametrize("preset", ["locomotive", "car"])
