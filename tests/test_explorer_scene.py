@@ -371,3 +371,19 @@ def test_tooth_thinning_by_the_drawn_clearance() -> None:
     signs = [sc.layout.bodies[b].sign for b in sc._wheel_body]
     want = S.qx(sc._teeth["angle"] + 0.3 * np.array(signs)[sc._teeth["wheel"]])
     assert np.allclose(q, want, atol=1e-12)
+
+
+def test_render_quality_page_scripts() -> None:
+    """The render-quality dropdown's values become a page script for FAST_RENDER_JS; the
+    software-WebGL path and the notice script are self-guarded (sent once per page)."""
+    from explorer import scene
+
+    assert scene.RENDER_QUALITIES[0] == "auto"
+    for q in scene.RENDER_QUALITIES:
+        src = scene.render_quality_js(q)
+        assert f'window.__wavetrainQuality = "{q}"' in src
+    with pytest.raises(ValueError):
+        scene.render_quality_js("ultra")
+    assert scene.FAST_RENDER_JS.lstrip().startswith("if (!window.__wavetrainRender)")
+    assert scene.SOFTWARE_NOTICE_JS.lstrip().startswith("if (!window.__wavetrainNotice)")
+    assert "Software WebGL rendering detected" in scene.SOFTWARE_NOTICE_JS

@@ -492,9 +492,9 @@ def test_animation_budget_car(browser, page) -> None:
     # view; this 2-core VM's speed varies up to 1.8x from minute to minute and other
     # jobs share it, so the budget is asserted only while they leave the page its core:
     # with other processes above LOADED, a frame rate under the budget skips (the floor
-    # still fails). Measured with this build (docs/explorer.md, Frame rate): 21-27 fps
-    # in alternating runs with another job using about half a core; 15-20 fps without
-    # FAST_RENDER_JS (render quality "full").
+    # still fails). Measured with this build (docs/explorer.md, Frame rate): 22-26 fps
+    # in four runs of this test on the quiet machine, 20.5-29.7 in alternating runs
+    # (17.5-26 with render quality "full", the multisampled canvas this budget missed).
     if fresh < FPS_FLOOR or fps < FPS_BUDGET:
         if cpu["other"] > LOADED:
             pytest.skip(f"machine too loaded to judge the frame rate: other processes used "
