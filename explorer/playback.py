@@ -507,8 +507,9 @@ class Playback:
             self.quality = gui.add_dropdown(
                 "render quality", RENDER_QUALITIES, initial_value="auto",
                 hint="auto: fast when the browser renders WebGL in software (no GPU); "
-                     "full: antialiased edges; fast: edges not antialiased, a higher "
-                     "frame rate in software WebGL")
+                     "full: antialiased edges (and the environment map's lighting, "
+                     "when on); fast: edges not antialiased, a fill light instead of "
+                     "the environment map, a higher frame rate in software WebGL")
             self.quality.on_update(lambda ev: self._on_quality())
             self.legend = gui.add_html("")
             self.selected = gui.add_markdown("")

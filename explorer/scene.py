@@ -107,13 +107,15 @@ with :func:`explorer.app.run_in_pages`; it re-checks every second (a re-mounted 
 RENDER_QUALITIES = ("auto", "full", "fast")
 """How the page draws the 3D view: "auto" (the default) draws "fast" when the browser
 renders WebGL in software and "full" otherwise; "full" is viser's own drawing (the canvas
-is multisampled: antialiased edges); "fast" draws the scene without multisampling (see
-:data:`FAST_RENDER_JS`)."""
+is multisampled: antialiased edges); "fast" draws the scene without multisampling and
+without the environment map's image-based lighting (see :data:`FAST_RENDER_JS`)."""
 
 FAST_RENDER_JS = """
 if (!window.__wavetrainRender) {
   const st = window.__wavetrainRender = {quality: window.__wavetrainQuality || "auto",
-      software: null, gpu: "", active: false, frames: 0, error: null};
+      software: null, gpu: "", active: false, frames: 0, error: null, env: null,
+      envOff: false};
+  const FILL_INTENSITY = %(fill)r;
   const SOFTWARE = /swiftshader|llvmpipe|softpipe|software/i;  // as viser's own notice
   let R = null, render0 = null, rt = null, copy = null, failed = false;
   const wanted = () => {
@@ -158,13 +160,30 @@ if (!window.__wavetrainRender) {
     const scene = new m.scene.constructor(); scene.add(quad);
     return {RenderTarget, mat, scene};
   };
+  const lighting = (scene, fastNow) => {
+    // fast: the environment map's image-based lighting (~0.6 us per covered pixel in
+    // SwiftShader) replaced by the hemisphere fill light, which the explorer adds at
+    // intensity 0 while the environment map lights the scene; full: both back
+    if (fastNow && scene.environment) {
+      st.env = scene.environment; scene.environment = null;
+    } else if (!fastNow && st.env) {
+      if (!scene.environment) scene.environment = st.env;
+      st.env = null;
+    } else if (!st.env) return;  // nothing taken out, nothing to put back
+    // (every frame while it is out: a light the server sends again starts at 0)
+    const fill = st.env ? FILL_INTENSITY : 0.0;
+    scene.traverse(o => { if (o.isHemisphereLight) o.intensity = fill; });
+    st.envOff = !!st.env;
+  };
   const fast = function (scene, camera) {
     const m = window.__viserMutable;
     if (failed || !wanted() || !m || scene !== m.scene || this.getRenderTarget() !== null
         || (this.xr && this.xr.isPresenting)) {
       st.active = false;
+      if (m && scene === m.scene && this.getRenderTarget() === null) lighting(scene, false);
       return render0.call(this, scene, camera);
     }
+    lighting(scene, true);
     try {
       if (!copy) copy = classes(m);
       if (!copy) throw new Error("three.js classes not found");
@@ -220,8 +239,9 @@ if (!window.__wavetrainRender) {
   hook();
   setInterval(hook, 1000);
 }
-"""
-"""Page script: in software WebGL, the 3D view is drawn without multisampling.
+""".replace("%(fill)r", repr(float(FILL_INTENSITY)))
+"""Page script: in software WebGL, the 3D view is drawn without multisampling (and without
+the environment map's image-based lighting).
 
 viser (1.1.1) asks for an antialiased (4x multisampled) canvas; in software WebGL
 (SwiftShader, llvmpipe: detected as viser does, from ``WEBGL_debug_renderer_info``) every
@@ -229,7 +249,12 @@ covered pixel then costs four samples. With render quality "auto" (or "fast") th
 makes three.js draw the scene into a render target without multisampling, the size of the
 canvas, and copy that onto the canvas in one pass (with the renderer's tone mapping and
 colour space, as three.js applies them on the canvas): edges are not antialiased, the rest
-of the picture is the same. The car animating in headless Chromium on this 2-core machine:
+of the picture is the same. If the explorer lights the scene with the environment map (the
+default), "fast" also takes it out of the scene (its image-based lighting costs ~0.6 us per
+covered pixel there) and turns up the hemisphere fill light that the explorer keeps at
+intensity 0 for this (``st.envOff``); "full" puts both back (the car with the environment
+map: "full" 13-20 fps, "auto" 26-34). The car animating in headless Chromium on this
+2-core machine:
 see docs/explorer.md (Frame rate). Renders into other targets (viser's ``get_render``),
 other scenes and WebXR pass through unchanged; any error falls back to viser's drawing.
 ``window.__wavetrainRender`` says what the page does (``software``, ``gpu``, ``active``,
@@ -683,8 +708,10 @@ class DrivelineScene:
             self._server.on_client_connect(self._on_connect)
 
     def _light(self, envmap: bool) -> None:
-        """Two directional lights (viser's defaults) without shadow maps, and, unless
-        `envmap`, a hemisphere fill light instead of the environment map.
+        """Two directional lights (viser's defaults) without shadow maps, and a hemisphere
+        fill light instead of the environment map: unless `envmap`, at FILL_INTENSITY;
+        with it, at 0 (the pages that draw without the environment map, FAST_RENDER_JS,
+        turn it up).
 
         Measured in headless Chromium on SwiftShader (software WebGL, 2 cores): image-based
         lighting from the environment map costs about 0.6 us per covered pixel (a
@@ -696,8 +723,11 @@ class DrivelineScene:
         sc.configure_default_lights(enabled=True, cast_shadow=False)
         if not envmap:
             sc.configure_environment_map(None)
-            sc.add_light_hemisphere("/lights/fill", sky_color=FILL_SKY, ground_color=FILL_GROUND,
-                                    intensity=FILL_INTENSITY, position=(0.0, 0.0, 1.0))
+        # with the environment map at intensity 0: FAST_RENDER_JS turns it up in the pages
+        # that draw without the environment map (software WebGL)
+        sc.add_light_hemisphere("/lights/fill", sky_color=FILL_SKY, ground_color=FILL_GROUND,
+                                intensity=0.0 if envmap else FILL_INTENSITY,
+                                position=(0.0, 0.0, 1.0))
 
     # -- building ------------------------------------------------------------------------
     def show(self, driveline: Any) -> None:

@@ -1,7 +1,7 @@
 """Alternating A/B of the 3D view's render quality in one headless Chromium page.
 
 Starts an explorer on the car preset (no environment map, as ``python -m explorer
---no-envmap``), opens a 1280x800 page, plays the animation and, ROUNDS times, for each
+--no-envmap``; with ``--envmap`` the user's default, the environment map on), opens a 1280x800 page, plays the animation and, ROUNDS times, for each
 quality given (``auto``, ``full``, ``fast``: the "render quality" dropdown), measures the
 page for SECONDS with the budget test's counter (tests/e2e/test_scene.py ``JS_FPS``):
 requestAnimationFrame callbacks per second and renders that drew a new pose. Prints each
@@ -29,6 +29,8 @@ def main() -> None:
     ap.add_argument("--rounds", type=int, default=5)
     ap.add_argument("--seconds", type=float, default=6.0)
     ap.add_argument("--preset", default="car")
+    ap.add_argument("--envmap", action="store_true",
+                    help="light the scene with the environment map (the explorer's default)")
     args = ap.parse_args()
 
     from playwright.sync_api import sync_playwright
@@ -38,7 +40,7 @@ def main() -> None:
     from test_scene import JS_FPS, JS_RENDER_STATE
 
     app = start(ROOT / "assets" / f"{args.preset}.toml", host="127.0.0.1", port=0,
-                envmap=False, wait=120)
+                envmap=args.envmap, wait=120)
     runs: dict[str, list[tuple[float, float]]] = {q: [] for q in args.qualities}
     try:
         while app.playback.motion is None:

@@ -166,9 +166,15 @@ def test_scene_lights_itself_without_the_environment_map() -> None:
     assert "add_light_hemisphere" in methods
     lights = fake.calls[methods.index("configure_default_lights")][2]
     assert lights.get("cast_shadow") is False
+    assert fake.calls[methods.index("add_light_hemisphere")][2]["intensity"] == S.FILL_INTENSITY
     fake2 = _FakeScene()
     S.DrivelineScene(fake2, server=None, envmap=True)
-    assert "configure_environment_map" not in [m for m, _, _ in fake2.calls]
+    methods2 = [m for m, _, _ in fake2.calls]
+    assert "configure_environment_map" not in methods2
+    # with the environment map the fill light is there at 0, for pages that draw without
+    # it (software WebGL: FAST_RENDER_JS turns it up to FILL_INTENSITY)
+    assert fake2.calls[methods2.index("add_light_hemisphere")][2]["intensity"] == 0.0
+    assert repr(float(S.FILL_INTENSITY)) in S.FAST_RENDER_JS and "%(fill)" not in S.FAST_RENDER_JS
 
 
 def test_scene_draws_the_car_in_few_meshes() -> None:

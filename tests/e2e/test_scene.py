@@ -444,8 +444,8 @@ def test_animation_budget_car(browser, page) -> None:
     renders, renders of a new pose), written to test-artifacts/scene-budget.txt: the
     issue's budget, >= 20 fps (FPS_BUDGET), with the page drawing without multisampling
     (software WebGL detected), and the frames with a new pose above FPS_FLOOR. With
-    the environment map (the user's default) software WebGL draws the car at ~4 fps: its
-    image-based lighting costs ~0.6 us per covered pixel."""
+    the environment map (the user's default) the page takes it out in software WebGL
+    (test_software_webgl_draws_without_the_environment_map)."""
     psutil = pytest.importorskip("psutil")
     from explorer.cli import start
 
@@ -508,6 +508,56 @@ def test_animation_budget_car(browser, page) -> None:
                         f"{fresh:.1f} new poses/s")
     assert fresh >= FPS_FLOOR
     assert fps >= FPS_ASSERTED, line
+
+
+JS_LIGHTING = """() => {
+  // the environment map and the hemisphere fill light(s) as the page draws them
+  const m = window.__viserMutable, s = window.__wavetrainRender, fill = [];
+  m.scene.traverse(o => { if (o.isHemisphereLight) fill.push(o.intensity); });
+  return {env: !!m.scene.environment, fill: fill, envOff: s ? s.envOff : null};
+}"""
+
+
+def test_software_webgl_draws_without_the_environment_map(browser, page) -> None:
+    """The user's default (the environment map on) in software WebGL: with render quality
+    "auto" the page takes the environment map out of the scene and turns the fill light
+    up, so the car animates at the rate without it (its image-based lighting costs ~0.6
+    us per covered pixel in SwiftShader; the car with it: "full" 13-20 fps, "auto" 26-34,
+    docs/explorer.md); "full" puts the environment map back and the fill light to 0."""
+    from explorer.app import run_in_pages
+    from explorer.cli import start
+    from explorer.scene import FILL_INTENSITY, render_quality_js
+
+    page.goto("about:blank")
+    app = start(ROOT / "assets" / "car.toml", host="127.0.0.1", port=0, envmap=True,
+                wait=120)
+    try:
+        assert app.options.envmap
+        _wait_motion(app, "car")
+        ctx, pg = _open(browser, app, {"width": 1280, "height": 800})
+        try:
+            pg.wait_for_function("() => window.__wavetrainRender"
+                                 " && window.__wavetrainRender.envOff === true",
+                                 timeout=30_000)
+            fast = pg.evaluate(JS_LIGHTING)
+            app.playback.play()
+            time.sleep(1.0)
+            r = pg.evaluate(JS_FPS, 4000)
+            app.playback.pause()
+            pg.screenshot(path=str(ROOT / "test-artifacts" / "car-envmap-auto.png"))
+            run_in_pages(app.server, render_quality_js("full"))
+            pg.wait_for_function("() => window.__wavetrainRender.envOff === false",
+                                 timeout=10_000)
+            full = pg.evaluate(JS_LIGHTING)
+        finally:
+            ctx.close()
+    finally:
+        app.stop()
+    assert fast == {"env": False, "fill": [FILL_INTENSITY], "envOff": True}, fast
+    assert full == {"env": True, "fill": [0.0], "envOff": False}, full
+    # the floor, not the budget (that is test_animation_budget_car's): a page that
+    # stopped animating fails it
+    assert r["fresh"] >= FPS_FLOOR, r
 
 
 @pytest.mark.parametrize("preset", ["locomotive", "car"])
