@@ -242,8 +242,7 @@ class Explorer:
         self.slider_keys_script = run_in_pages(server, SLIDER_KEYS_JS)
         """Whether the slider-key script went out (False: this viser lacks the internal)."""
         run_in_pages(server, NO_EMPTY_BACKGROUND_JS)  # see explorer/scene.py
-        self.fast_render_script = run_in_pages(server, FAST_RENDER_JS)
-        """Whether the page script that draws software WebGL without multisampling went out."""
+        run_in_pages(server, FAST_RENDER_JS)
         run_in_pages(server, SOFTWARE_NOTICE_JS)
 
     def _build_gui(self, gui: viser.GuiApi) -> None:

@@ -9,8 +9,8 @@
 * :class:`ModeMotion` (pure): a mode shape from ``solver.modes`` oscillating at a visible
   rate (one cycle per second of wall time).
 * :class:`Playback`: GUI controls (play/pause, slow motion to 1/1000, time slider,
-  amplification, mode dropdown, labels, render quality) and a background loop (<= 60 Hz, every frame in
-  ``server.atomic()``) that poses the :class:`~explorer.scene.DrivelineScene`, moves a
+  amplification, mode dropdown, labels, render quality) and a background loop (<= 60 Hz,
+  every frame in ``server.atomic()``) that poses the :class:`~explorer.scene.DrivelineScene`, moves a
   cursor line on the time plots (<= 5 Hz) and selects clicked elements in the plots.
 """
 

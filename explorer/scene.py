@@ -239,7 +239,7 @@ if (!window.__wavetrainRender) {
   hook();
   setInterval(hook, 1000);
 }
-""".replace("%(fill)r", repr(float(FILL_INTENSITY)))
+""" % {"fill": float(FILL_INTENSITY)}
 """Page script: in software WebGL, the 3D view is drawn without multisampling (and without
 the environment map's image-based lighting).
 
@@ -253,9 +253,7 @@ of the picture is the same. If the explorer lights the scene with the environmen
 default), "fast" also takes it out of the scene (its image-based lighting costs ~0.6 us per
 covered pixel there) and turns up the hemisphere fill light that the explorer keeps at
 intensity 0 for this (``st.envOff``); "full" puts both back (the car with the environment
-map: "full" 13-20 fps, "auto" 26-34). The car animating in headless Chromium on this
-2-core machine:
-see docs/explorer.md (Frame rate). Renders into other targets (viser's ``get_render``),
+map: "full" 13-20 fps, "auto" 26-34; more in docs/explorer.md, Frame rate). Renders into other targets (viser's ``get_render``),
 other scenes and WebXR pass through unchanged; any error falls back to viser's drawing.
 ``window.__wavetrainRender`` says what the page does (``software``, ``gpu``, ``active``,
 ``frames``); :func:`render_quality_js` sets the quality. Sent by the explorer with

@@ -1,8 +1,8 @@
 """Alternating A/B of the 3D view's render quality in one headless Chromium page.
 
 Starts an explorer on the car preset (no environment map, as ``python -m explorer
---no-envmap``; with ``--envmap`` the user's default, the environment map on), opens a 1280x800 page, plays the animation and, ROUNDS times, for each
-quality given (``auto``, ``full``, ``fast``: the "render quality" dropdown), measures the
+--no-envmap``; with ``--envmap`` the user's default, the environment map on), opens a
+1280x800 page, plays the animation and, ROUNDS times, for each quality given (``auto``, ``full``, ``fast``: the "render quality" dropdown), measures the
 page for SECONDS with the budget test's counter (tests/e2e/test_scene.py ``JS_FPS``):
 requestAnimationFrame callbacks per second and renders that drew a new pose. Prints each
 run and the medians. The machine's speed drifts, so compare qualities by their
@@ -22,10 +22,12 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path[:0] = [str(ROOT), str(ROOT / "tests" / "e2e")]
 
+from explorer.scene import RENDER_QUALITIES  # noqa: E402
+
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("qualities", nargs="+", choices=("auto", "full", "fast"))
+    ap.add_argument("qualities", nargs="+", choices=RENDER_QUALITIES)
     ap.add_argument("--rounds", type=int, default=5)
     ap.add_argument("--seconds", type=float, default=6.0)
     ap.add_argument("--preset", default="car")
@@ -37,7 +39,7 @@ def main() -> None:
 
     from conftest import CHROMIUM, CHROMIUM_ARGS, VIEWPORT
     from explorer.cli import start
-    from test_scene import JS_FPS, JS_RENDER_STATE
+    from test_scene import JS_FPS, JS_RENDER_STATE, _open
 
     app = start(ROOT / "assets" / f"{args.preset}.toml", host="127.0.0.1", port=0,
                 envmap=args.envmap, wait=120)
@@ -48,12 +50,7 @@ def main() -> None:
         with sync_playwright() as p:
             browser = p.chromium.launch(executable_path=CHROMIUM, headless=True,
                                         args=CHROMIUM_ARGS)
-            page = browser.new_context(viewport=VIEWPORT).new_page()
-            page.goto(f"http://127.0.0.1:{app.server.get_port()}/")
-            page.wait_for_function(
-                "() => window.__viserMutable && window.__viserMutable.nodeRefFromName"
-                " && window.__viserMutable.nodeRefFromName['/driveline/shafts']",
-                timeout=60_000)
+            _, page = _open(browser, app, VIEWPORT)  # the e2e tests' way in
             page.wait_for_timeout(3000)
             app.playback.play()
             for r in range(args.rounds):

@@ -491,8 +491,8 @@ def test_animation_budget_car(browser, page) -> None:
     # software WebGL (headless Chromium here) is detected and drawn without multisampling
     assert render is not None and render["software"] is True, render
     assert render["active"] is True and render["error"] is None, render
-    # The budget: the page at >= 20 fps, held to FPS_ASSERTED (rAF callbacks and WebGL renders are the same
-    # number while playing: every rAF renders, viser keeps rendering for 250 ms after
+    # The budget: the page at >= 20 fps, held to FPS_ASSERTED (rAF callbacks and WebGL
+    # renders are the same number while playing: every rAF renders, viser keeps rendering for 250 ms after
     # each scene update), and the frames that drew a new pose (what the user sees move)
     # above the floor. The page's frame is software WebGL (SwiftShader) drawing the 3D
     # view; this 2-core VM's speed varies up to 1.8x from minute to minute and other
@@ -524,9 +524,8 @@ def test_software_webgl_draws_without_the_environment_map(browser, page) -> None
     up, so the car animates at the rate without it (its image-based lighting costs ~0.6
     us per covered pixel in SwiftShader; the car with it: "full" 13-20 fps, "auto" 26-34,
     docs/explorer.md); "full" puts the environment map back and the fill light to 0."""
-    from explorer.app import run_in_pages
     from explorer.cli import start
-    from explorer.scene import FILL_INTENSITY, render_quality_js
+    from explorer.scene import FILL_INTENSITY
 
     page.goto("about:blank")
     app = start(ROOT / "assets" / "car.toml", host="127.0.0.1", port=0, envmap=True,
@@ -545,7 +544,7 @@ def test_software_webgl_draws_without_the_environment_map(browser, page) -> None
             r = pg.evaluate(JS_FPS, 4000)
             app.playback.pause()
             pg.screenshot(path=str(ROOT / "test-artifacts" / "car-envmap-auto.png"))
-            run_in_pages(app.server, render_quality_js("full"))
+            app.playback.quality.value = "full"  # the dropdown, as the user would
             pg.wait_for_function("() => window.__wavetrainRender.envOff === false",
                                  timeout=10_000)
             full = pg.evaluate(JS_LIGHTING)
