@@ -50,3 +50,24 @@ def test_foreign_rows_are_normalised():
     assert _to_row(("chain 10", "3 ns", "< 5 ns", False), "kernel").status == "FAIL"
     r = _to_row({"name": "compile", "value": "2 s"}, "kernel")
     assert (r.status, r.target) == ("info", "-")
+
+
+def test_chain10_floor_kernels_generate_and_run(tmp_path):
+    """benchmarks/chain10_floor.py: every generated kernel is valid Python, and the
+    smallest one compiles and runs a few steps to finite values."""
+    import numpy as np
+
+    import solver
+    from benchmarks import chain10_floor as floor
+
+    topo = floor.Topology(solver.load(ROOT / "assets" / "chain10.toml"))
+    assert (len(topo.clusters), topo.n_ends) == (7, 12)  # 4 lone bodies, 3 spring pairs
+    kernels = floor.generated(topo)
+    for label, source, _ in kernels:
+        compile(source, label, "exec")
+    label, source, per = kernels[-1]
+    run = floor.compile_kernel(source, tmp_path, "core")
+    acc = np.zeros(4)
+    ec, ez2, cs = floor.coefficients(topo)
+    run(200, np.zeros((topo.n_ends, 2 * topo.ring)), ec, ez2, cs, acc, per, 10)
+    assert np.isfinite(acc).all() and acc[0] != 0.0
