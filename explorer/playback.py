@@ -10,8 +10,9 @@
   rate (one cycle per second of wall time).
 * :class:`Playback`: GUI controls (play/pause, slow motion to 1/1000, time slider,
   amplification, mode dropdown, labels, render quality) and a background loop (<= 60 Hz,
-  every frame in ``server.atomic()``) that poses the :class:`~explorer.scene.DrivelineScene`, moves a
-  cursor line on the time plots (<= 5 Hz) and selects clicked elements in the plots.
+  every frame in ``server.atomic()``) that poses the :class:`~explorer.scene.DrivelineScene`,
+  moves a cursor line on the time plots (<= 5 Hz) and selects clicked elements in the
+  plots.
 """
 
 from __future__ import annotations
@@ -177,13 +178,12 @@ class ShaftField:
         self.tmax = float(result.t[-1])
         self.starts = np.cumsum([0] + sizes)
         self.ramps = [np.linspace(0.0, 1.0, n) for n in sizes]  # 0 .. 1 along each shaft
-        self.rounding = 0.0, 0.0  # (twist, stress) tolerances of the check below
         # the same numbers as Result's, to rounding: the twist is a difference of two
-        # interpolated running integrals (angles), so its rounding scales with theirs
+        # interpolated running integrals (angles), so its rounding scales with theirs, and
+        # a stress is Z (u - v) of two nearly equal waves, so its rounding scales with the
+        # waves'; self.rounding: (twist, stress) tolerances of this check
         t = 0.37 * self.tmax
         tw, st = self.at(t)
-        # (and a stress is Z (u - v) of two nearly equal waves: its rounding scales with
-        # the waves')
         wmax = float(np.max(np.abs(self.w))) if self.w.size else 0.0
         sc_t = 1e-12 * max(1.0, wmax)
         sc_s = 1e-12 * max(1.0, float(np.max(self.tz, initial=0.0)) * wmax)
@@ -258,6 +258,9 @@ class Motion:
         self.shafts = {s.name: s for s in driveline.shafts}
         self.gears = [g.name for g in driveline.gears]
         self.torque_scale = self._stress_scale()
+        self._field: ShaftField | None = None  # along_shafts: the field of these points
+        self._field_key: tuple | None = None
+        self._contact: dict[str, np.ndarray] = {}  # gear -> its contact history
 
     @property
     def duration(self) -> float:
@@ -286,15 +289,23 @@ class Motion:
         from-body's angle plus the wave solution's twist ``result.twist``. With
         `oscillation_only` the slow part is removed as a straight line between the end
         bodies' moving averages (static wind-up is linear along a shaft)."""
-        s = self.shafts[name]
         _, twist = self.result.twist(name, t, n)
-        i, j, f = self._weights(t)
-        a0 = self.vib[self.index[s.from_], i] * (1 - f) + self.vib[self.index[s.from_], j] * f
-        ang = a0 + np.asarray(twist, float)
+        return self._along(self.shafts[name], self._weights(t), np.asarray(twist, float),
+                           np.linspace(0.0, 1.0, n), oscillation_only)
+
+    def _along(self, s: Any, weights: tuple[int, int, float], twist: np.ndarray,
+               ramp: np.ndarray, oscillation_only: bool) -> np.ndarray:
+        """Vibratory angles along shaft s from its twist at the points: the from-body's angle
+        (interpolated with `weights`, see _weights) plus the twist; with `oscillation_only`
+        less the straight line between the end bodies' moving averages (ramp: 0 .. 1 at
+        the points)."""
+        i, j, f = weights
+        a, b = self.index[s.from_], self.index[s.to]
+        ang = self.vib[a, i] * (1 - f) + self.vib[a, j] * f + twist
         if oscillation_only:
-            m0 = self.mean[self.index[s.from_], i] * (1 - f) + self.mean[self.index[s.from_], j] * f
-            m1 = self.mean[self.index[s.to], i] * (1 - f) + self.mean[self.index[s.to], j] * f
-            ang = ang - (m0 + (m1 - m0) * np.linspace(0.0, 1.0, n))
+            m0 = self.mean[a, i] * (1 - f) + self.mean[a, j] * f
+            m1 = self.mean[b, i] * (1 - f) + self.mean[b, j] * f
+            ang = ang - (m0 + (m1 - m0) * ramp)
         return ang
 
     def along_shafts(self, t: float, counts: dict[str, int], *,
@@ -304,7 +315,7 @@ class Motion:
         -> points) at once: one :class:`ShaftField` per frame instead of a few numpy calls
         per shaft (the per-shaft methods when the result has no wave history)."""
         key = tuple(counts.items())
-        if getattr(self, "_field_key", None) != key:
+        if self._field_key != key:
             self._field_key = key
             try:
                 self._field = ShaftField(self.result, dict(counts))
@@ -317,17 +328,10 @@ class Motion:
             return angles, ({n: self.stress(n, t, k) for n, k in counts.items()}
                             if stress else None)
         twist, tau = field.at(t)
-        i, j, f = self._weights(t)
-        angles = {}
-        for k, name in enumerate(field.names):
-            s = self.shafts[name]
-            a, b = self.index[s.from_], self.index[s.to]
-            ang = self.vib[a, i] * (1 - f) + self.vib[a, j] * f + twist[k]
-            if oscillation_only:
-                m0 = self.mean[a, i] * (1 - f) + self.mean[a, j] * f
-                m1 = self.mean[b, i] * (1 - f) + self.mean[b, j] * f
-                ang = ang - (m0 + (m1 - m0) * field.ramps[k])
-            angles[name] = ang
+        weights = self._weights(t)
+        angles = {name: self._along(self.shafts[name], weights, twist[k], field.ramps[k],
+                                    oscillation_only)
+                  for k, name in enumerate(field.names)}
         return angles, (dict(zip(field.names, tau)) if stress else None)
 
     def stress(self, name: str, t: float, n: int) -> np.ndarray:
@@ -339,10 +343,9 @@ class Motion:
         """Gear contact state at t: 1 drive flank, -1 coast flank, 0 in the gap."""
         i, _, _ = self._weights(t)
         j = min(i + 1, len(self.t) - 1)
-        cache = self.__dict__.setdefault("_contact", {})
-        c = cache.get(gear)
+        c = self._contact.get(gear)
         if c is None:
-            c = cache[gear] = np.asarray(self.result[f"{gear}.contact"])
+            c = self._contact[gear] = np.asarray(self.result[f"{gear}.contact"])
         return float(c[j] if abs(c[j]) < abs(c[i]) else c[i]) if len(c) else 1.0
 
     def _stress_scale(self) -> float:

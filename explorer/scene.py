@@ -253,8 +253,9 @@ of the picture is the same. If the explorer lights the scene with the environmen
 default), "fast" also takes it out of the scene (its image-based lighting costs ~0.6 us per
 covered pixel there) and turns up the hemisphere fill light that the explorer keeps at
 intensity 0 for this (``st.envOff``); "full" puts both back (the car with the environment
-map: "full" 13-20 fps, "auto" 26-34; more in docs/explorer.md, Frame rate). Renders into other targets (viser's ``get_render``),
-other scenes and WebXR pass through unchanged; any error falls back to viser's drawing.
+map: "full" 13-20 fps, "auto" 26-34; more in docs/explorer.md, Frame rate). Renders into
+other targets (viser's ``get_render``), other scenes and WebXR pass through unchanged; any
+error falls back to viser's drawing.
 ``window.__wavetrainRender`` says what the page does (``software``, ``gpu``, ``active``,
 ``frames``); :func:`render_quality_js` sets the quality. Sent by the explorer with
 :func:`explorer.app.run_in_pages`; it looks for a new scene every second (a re-mounted

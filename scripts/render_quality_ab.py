@@ -2,8 +2,9 @@
 
 Starts an explorer on the car preset (no environment map, as ``python -m explorer
 --no-envmap``; with ``--envmap`` the user's default, the environment map on), opens a
-1280x800 page, plays the animation and, ROUNDS times, for each quality given (``auto``, ``full``, ``fast``: the "render quality" dropdown), measures the
-page for SECONDS with the budget test's counter (tests/e2e/test_scene.py ``JS_FPS``):
+1280x800 page, plays the animation and, ROUNDS times, for each quality given (``auto``,
+``full``, ``fast``: the "render quality" dropdown), measures the page for SECONDS with the
+budget test's counter (tests/e2e/test_scene.py ``JS_FPS``):
 requestAnimationFrame callbacks per second and renders that drew a new pose. Prints each
 run and the medians. The machine's speed drifts, so compare qualities by their
 alternating runs, not with numbers taken at another time.

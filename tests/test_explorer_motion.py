@@ -45,6 +45,7 @@ def test_batched_shafts_equal_the_per_shaft_path(car, oscillation_only: bool) ->
             np.testing.assert_allclose(stress[name], ref_s, rtol=0, atol=m._field.rounding[1])
     assert 0.0 < m._field.rounding[1] < 1e-6 * m.torque_scale  # far below the colour scale
 
+
 def test_field_falls_back_without_a_wave_history(car) -> None:
     d, r = car
 

@@ -492,9 +492,9 @@ def test_animation_budget_car(browser, page) -> None:
     assert render is not None and render["software"] is True, render
     assert render["active"] is True and render["error"] is None, render
     # The budget: the page at >= 20 fps, held to FPS_ASSERTED (rAF callbacks and WebGL
-    # renders are the same number while playing: every rAF renders, viser keeps rendering for 250 ms after
-    # each scene update), and the frames that drew a new pose (what the user sees move)
-    # above the floor. The page's frame is software WebGL (SwiftShader) drawing the 3D
+    # renders are the same number while playing: every rAF renders, viser keeps rendering
+    # for 250 ms after each scene update), and the frames that drew a new pose (what the
+    # user sees move) above the floor. The page's frame is software WebGL (SwiftShader) drawing the 3D
     # view; this 2-core VM's speed varies up to 1.8x from minute to minute and other
     # jobs share it, so the budget is asserted only while they leave the page its core:
     # with other processes above LOADED, a frame rate under the budget skips (the floor
